@@ -58,10 +58,54 @@ from ..errors import StoreError
 
 _ARRAYS: dict[tuple[str, int], Any] = {}
 
+#: codec of the runs' chunks in new stores. Float64 histories barely compress (zstd saved 15 %);
+#: what matters is the decoding speed, since every report and export reads every chunk. Blosc's
+#: byte shuffle + LZ4 is smaller *and* 4-5 x faster to decode than the zstd of earlier stores
+#: (docs/analysis.md, "Store codec"). Stores keep the codec they were made with (it is in
+#: ``data/zarr.json``; :func:`chunk_codec` recognises it from a chunk for ``stochveh repair``).
+DEFAULT_CODEC = "blosc-lz4"
+CODECS = ("blosc-lz4", "zstd")
+
+
+def data_compressors(codec: str = DEFAULT_CODEC):
+    """The zarr compressors of the ``data`` array for ``codec`` (one of :data:`CODECS`)."""
+    from zarr.codecs import BloscCodec, ZstdCodec
+
+    if codec == "blosc-lz4":
+        return [BloscCodec(cname="lz4", clevel=5, shuffle="shuffle", typesize=8)]
+    if codec == "zstd":  # stores written before blosc-lz4 (zarr's default: zstd level 0)
+        return [ZstdCodec(level=0, checksum=False)]
+    raise StoreError(f"unknown store codec {codec!r} (one of {', '.join(CODECS)})")
+
+
+def chunk_codec(store: Path) -> str | None:
+    """The codec of an existing run chunk of ``store`` (``results.zarr``), read from the chunk's
+    first bytes: a zstd frame starts with the magic number 0xFD2FB528, a Blosc buffer with its
+    16-byte header (format version 2, compressed size = the file size); None when there is no
+    chunk or it is neither (then :data:`DEFAULT_CODEC` applies)."""
+    base = Path(store) / "data" / "c"
+    if not base.is_dir():
+        return None
+    for run_dir in base.iterdir():
+        chunk = run_dir / "0" / "0"
+        try:
+            with open(chunk, "rb") as fh:
+                head = fh.read(16)
+            size = chunk.stat().st_size
+        except OSError:
+            continue
+        if head[:4] == b"\x28\xb5\x2f\xfd":
+            return "zstd"
+        if len(head) == 16 and head[0] == 2 and int.from_bytes(head[12:16], "little") == size:
+            return "blosc-lz4"
+    return None
+
 
 def create_store(path: Path, n_runs: int, channels: list[dict], time: np.ndarray, factor_names: list[str],
-                 design: np.ndarray, unit_design: np.ndarray, attrs: dict, applied: dict | None = None) -> None:
-    """Create the store (coordinator, once). Existing stores are left untouched."""
+                 design: np.ndarray, unit_design: np.ndarray, attrs: dict, applied: dict | None = None,
+                 codec: str = DEFAULT_CODEC) -> None:
+    """Create the store (coordinator, once). Existing stores are left untouched. ``codec``: the
+    compression of the runs' chunks (:data:`CODECS`; :func:`data_compressors`)."""
     import zarr
 
     path = Path(path)
@@ -75,7 +119,7 @@ def create_store(path: Path, n_runs: int, channels: list[dict], time: np.ndarray
     root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
     n_ch, n_t = len(channels), int(time.size)
     data = root.create_array("data", shape=(n_runs, n_ch, n_t), chunks=(1, n_ch, n_t), dtype="float64",
-                             fill_value=np.nan, dimension_names=("run", "channel", "time"))
+                             fill_value=np.nan, dimension_names=("run", "channel", "time"), compressors=data_compressors(codec))
     del data
     t = root.create_array("time", shape=(n_t,), chunks=(max(n_t, 1),), dtype="float64", dimension_names=("time",))
     t[:] = time

@@ -1025,7 +1025,7 @@ def _repair_store_metadata(d: Path, manifest: dict) -> list[str]:
     a store that is gone entirely is created empty (its runs are then pending)."""
     import shutil
 
-    from ..results.store import create_store
+    from ..results.store import DEFAULT_CODEC, chunk_codec, create_store
 
     z = d / "results.zarr"
     nodes = ["", "data", "time", "design", "unit_design"]
@@ -1062,7 +1062,7 @@ def _repair_store_metadata(d: Path, manifest: dict) -> list[str]:
         shutil.rmtree(fresh)
     fresh.mkdir()
     create_store(fresh / "results.zarr", n_runs, manifest["channels"], np.arange(n_time) / float(manifest["output_rate"]),
-                 names, design, unit, attrs)
+                 names, design, unit, attrs, codec=chunk_codec(z) or DEFAULT_CODEC)  # the chunks' own codec
     if not z.is_dir():
         os.replace(fresh / "results.zarr", z)
         shutil.rmtree(fresh)
