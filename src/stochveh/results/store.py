@@ -445,6 +445,67 @@ def verify_run(path: Path, index: int, checksum: str | None) -> bool:
         return False
 
 
+#: xarray's duck-array modules (:func:`lazy_duck_arrays`) and the module that defines each one's array type
+_DUCK_MODULES = {"dask": "dask.array", "pint": "pint", "cupy": "cupy", "sparse": "sparse", "cubed": "cubed"}
+
+
+def lazy_duck_arrays() -> None:
+    """Keep xarray from importing dask and pint just to ask whether an array is one of theirs.
+
+    xarray (2026.9) asks ``isinstance(data, dask.array.Array)`` (and pint's ``Quantity``, cupy's,
+    sparse's ...) whenever it wraps or converts an array, importing each installed module for
+    that -- ``dask.array`` 0.5 s with scipy.fft, ``pint`` 0.4 s -- and imports ``dask`` to ask
+    whether an index's values are a dask collection (0.2 s): every report and export paid about
+    a second for arrays that are plain numpy. An object can only be an instance of a module's
+    type once that module is imported, so the answers are the same when the checks look at
+    ``sys.modules`` first: this puts lazy entries in xarray's cache of duck-array modules (the
+    real entry is made as soon as the module is imported, or anything but the array type is
+    asked) and wraps the collection check the same way. Modules already imported are left as
+    they are, and nothing changes when xarray's internals are not the expected ones (then it is
+    only slower)."""
+    import sys
+
+    try:
+        from xarray.namedarray import pycompat, utils
+    except ImportError:
+        return
+    cache = getattr(pycompat, "_cached_duck_array_modules", None)
+    real = getattr(pycompat, "DuckArrayModule", None)
+    if not isinstance(cache, dict) or real is None:
+        return
+    check = getattr(utils, "is_dask_collection", None)
+    if "dask" not in sys.modules and callable(check) and not getattr(check, "stochveh_lazy", False):
+        def is_dask_collection(x, _check=check):  # dask.base's check once dask is imported
+            return "dask" in sys.modules and _check(x)
+
+        is_dask_collection.stochveh_lazy = True
+        utils.is_dask_collection = is_dask_collection
+
+    class _Lazy:
+        def __init__(self, mod: str, where: str):
+            self.mod, self.where = mod, where
+
+        def _resolve(self):
+            entry = real(self.mod)
+            cache[self.mod] = entry
+            return entry
+
+        @property
+        def type(self):
+            if self.where not in sys.modules:
+                return ()
+            return self._resolve().type
+
+        def __getattr__(self, name):  # module, version, available: the real entry
+            if name.startswith("__"):
+                raise AttributeError(name)
+            return getattr(self._resolve(), name)
+
+    for mod, where in _DUCK_MODULES.items():
+        if mod not in cache and mod not in sys.modules:
+            cache[mod] = _Lazy(mod, where)
+
+
 def open_study(path):
     """Open a study folder (or its results.zarr) as an xarray Dataset; see the module docstring.
 
@@ -464,14 +525,21 @@ def open_study(path):
 
             raise SpecError(study_dir, "", "a study folder made by `stochveh run` or `stochveh prepare` (no study.json)")
         raise StoreError(f"{study_dir}: no results.zarr (`stochveh repair {study_dir}` creates it, then `stochveh resume`)")
-    open_data(zpath)  # unreadable metadata of the data array: one line naming its file
-    try:
-        raw = xr.open_zarr(str(zpath), consolidated=False, chunks=None, zarr_format=3)
-        attrs = dict(raw.attrs)
+    data_arr = open_data(zpath)  # unreadable metadata of the data array: one line naming its file
+    lazy_duck_arrays()
+    try:  # the group's attributes and the small arrays, straight from zarr (xarray's open_zarr costs 0.25 s more)
+        import zarr
+
+        root = zarr.open_group(str(zpath), mode="r", zarr_format=3)
+        attrs = dict(root.attrs)
         channels = attrs.pop("channels")
         factors = attrs.pop("factors")
-        n_runs = raw.sizes["run"]
-        time_values, design_values, unit_values = raw["time"].values, raw["design"].values, raw["unit_design"].values
+        n_runs = int(data_arr.shape[0])
+        time_values = np.asarray(root["time"][:])
+        design_values, unit_values = np.asarray(root["design"][:]), np.asarray(root["unit_design"][:])
+        if time_values.shape != (data_arr.shape[2],) or design_values.shape != (n_runs, len(factors)) \
+                or unit_values.shape != design_values.shape or len(channels) != data_arr.shape[1]:
+            raise ValueError("the arrays' shapes do not agree")
     except Exception as exc:  # noqa: BLE001 - unreadable metadata: one line, what to do
         raise StoreError(f"{zpath}: the store's metadata cannot be read ({_short(exc)}); the results are kept — "
                          f"`stochveh repair {study_dir}` rewrites it from study.json") from None
