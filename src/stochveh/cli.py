@@ -246,12 +246,18 @@ def repair(study_dir: Annotated[Path, typer.Argument(help="Study folder")]):
 @app.command()
 @_guard
 def report(study_dir: Annotated[Path, typer.Argument(help="Study folder")],
-           force: Annotated[bool, typer.Option("--force", help="Redraw even when the report is current")] = False):
+           force: Annotated[bool, typer.Option("--force", help="Redraw even when the report is current")] = False,
+           figures: Annotated[Optional[str], typer.Option("--figures", help="interactive (plotly.js figures drawn by the "
+                                                          "browser, each with a PNG download button) | png (matplotlib PNG "
+                                                          "files, for documents) | both; default: the study's [outputs] figures, "
+                                                          "else interactive")] = None):
     """(Re)write report/index.html and its figures from the store (nothing is redrawn when the
-    report is current: same runs, settings and code)."""
+    report is current: same runs, settings, figure mode and code)."""
     from .report.html import write_report
 
-    typer.echo(f"report: {write_report(study_dir, force=force)}")
+    if figures is not None and figures not in ("interactive", "png", "both"):
+        raise SpecError(f"--figures {figures!r}: expected interactive, png or both")
+    typer.echo(f"report: {write_report(study_dir, force=force, figures=figures)}")
 
 
 @app.command()

@@ -99,13 +99,13 @@ def test_report_is_cached_by_content_and_figures_are_labelled(study):
     from stochveh.report.html import report_key, write_report
 
     _, out, ds = study
-    page = write_report(out, jobs=1)
+    page = write_report(out, jobs=1, figures="both")  # interactive specs and PNGs
     html = page.read_text()
     key = (out / "report" / ".report_key").read_text().strip()
-    assert key == report_key(out)
+    assert key == report_key(out, figures="both") != report_key(out)
     mtime = page.stat().st_mtime_ns
     figs = {p.name: p.stat().st_mtime_ns for p in (out / "report" / "figures").iterdir()}
-    assert write_report(out) == page and page.stat().st_mtime_ns == mtime  # nothing new: nothing written
+    assert write_report(out, figures="both") == page and page.stat().st_mtime_ns == mtime  # nothing new: nothing written
     assert {p.name: p.stat().st_mtime_ns for p in (out / "report" / "figures").iterdir()} == figs
     # per-group everywhere, with each group's own run count
     assert "population = degraded, scenario.speed = 30 mph" in html and "SRRC by group" in html
@@ -114,6 +114,11 @@ def test_report_is_cached_by_content_and_figures_are_labelled(study):
                  "sensitivity_tornado_spring_force.png", "sensitivity_time_spring_force.png", "reliability_spring_force.png"):
         assert (out / "report" / "figures" / name).stat().st_size > 5000, name
     assert len(list((out / "report" / "figures").glob("compare_*.png"))) == 1
+    # interactive: a spec file per figure, loaded by the page, with plotly.js next to the page
+    assert (out / "report" / "plotly.min.js").stat().st_size > 1e6 and 'src="plotly.min.js"' in html
+    assert 'data-src="figures/spring_force_runs.js"' in html
+    write_report(out, figures="png")  # a mode change redraws; the other mode's files go
+    assert not list((out / "report" / "figures").glob("*.js")) and "div class=\"plot\"" not in page.read_text()
 
 
 def _texts(fig) -> list[str]:

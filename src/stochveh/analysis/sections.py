@@ -95,9 +95,14 @@ class FigureWriter:
     atomically (temporary name, then rename)."""
 
     DPI = 90
+    MODES = ("interactive", "png", "both")
 
-    def __init__(self, out_dir: Path, html_dir: Path | None = None, jobs: int | None = None):
-        report_style()
+    def __init__(self, out_dir: Path, html_dir: Path | None = None, jobs: int | None = None, mode: str = "png"):
+        if mode not in self.MODES:
+            raise SpecError(f"figures = {mode!r}: expected one of {', '.join(self.MODES)}")
+        self.mode = mode
+        if mode != "interactive":
+            report_style()
         self.out_dir = Path(out_dir)
         self.html_dir = Path(html_dir) if html_dir is not None else self.out_dir.parent
         self.out_dir.mkdir(parents=True, exist_ok=True)
@@ -105,6 +110,40 @@ class FigureWriter:
         self._pool = None
         self._futures: list = []
         self.written: list[Path] = []
+        self.specs: list[str] = []  # names of the interactive figures, in page order
+
+    def figure(self, name: str, *, spec=None, png=None) -> str:
+        """One figure of the page by name, in the writer's mode: ``spec()`` returns its plotly.js
+        spec (:mod:`stochveh.figspec`; interactive), ``png()`` its matplotlib Figure or Axes (drawn
+        to ``<name>.png``). Only the builder the mode needs is called. A figure type without a
+        spec builder is drawn as PNG in every mode. Returns the HTML for the page."""
+        out = []
+        if spec is not None and self.mode in ("interactive", "both"):
+            out.append(self.add_spec(spec(), name))
+        if png is not None and (self.mode in ("png", "both") or spec is None):
+            out.append(self.save(png(), name))
+        return "".join(out)
+
+    def add_spec(self, spec: dict, name: str) -> str:
+        """The page HTML of one interactive figure: an empty ``div.plot`` that the page's loader
+        (:data:`stochveh.figspec.LOADER_JS`) fills when it comes into view, from the spec written
+        (atomically) to ``<name>.js`` in the figures folder. A ``<script>`` file, unlike a
+        fetched JSON file, loads from a page opened as a local file; and the page itself stays
+        small however many runs its figures draw."""
+        from ..figspec import dumps
+
+        path = self.out_dir / (self.path(name).stem + ".js")
+        el = f"fig-{len(self.specs)}-{path.stem}"
+        self.specs.append(name)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        with open(tmp, "w", encoding="utf-8") as fh:
+            fh.write(f"stochvehFigure({dumps(el)},{dumps(spec)});\n")
+        os.replace(tmp, path)
+        self.written.append(path)
+        src = os.path.relpath(path, self.html_dir).replace(os.sep, "/")
+        height = int(spec.get("layout", {}).get("height", 420))
+        return (f'<div class="plot" id="{el}" data-name="{html.escape(path.stem, quote=True)}" '
+                f'data-src="{html.escape(src, quote=True)}" style="height:{height}px"></div>')
 
     def path(self, name: str) -> Path:
         safe = "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)

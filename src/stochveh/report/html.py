@@ -32,18 +32,29 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def report_key(study_dir: Path | str, channels: list[str] | None = None) -> str:
+def figure_mode(manifest: dict, figures: str | None = None) -> str:
+    """The report's figure mode: ``figures`` when given, else the study's ``[outputs] figures``,
+    else ``"interactive"``."""
+    return figures or (manifest.get("outputs") or {}).get("figures") or "interactive"
+
+
+def report_key(study_dir: Path | str, channels: list[str] | None = None, figures: str | None = None) -> str:
     """Hash of everything the report shows: the catalog (status, checksum, error, wall time of
     every run), the study's manifest (design, factors, outputs and analysis settings), the
-    requested channels and the package's sources (any code change redraws). Equal keys mean
-    the report on disk is current."""
+    requested channels, the figure mode (:func:`figure_mode`) and the package's sources (any
+    code change redraws). Equal keys mean the report on disk is current."""
     import hashlib
     import sqlite3
 
     study_dir = Path(study_dir)
     h = hashlib.sha256()
-    h.update((study_dir / "study.json").read_bytes())
+    raw = (study_dir / "study.json").read_bytes()
+    h.update(raw)
     h.update(json.dumps(channels).encode())
+    try:
+        h.update(figure_mode(json.loads(raw), figures).encode())
+    except (ValueError, AttributeError):
+        h.update(str(figures).encode())
     try:
         con = sqlite3.connect(f"file:{study_dir / 'catalog.sqlite'}?mode=ro", uri=True)
         try:
@@ -71,37 +82,38 @@ def report_key(study_dir: Path | str, channels: list[str] | None = None) -> str:
 _KEY_FILE = ".report_key"
 
 
-def write_report(study_dir: Path | str, channels: list[str] | None = None, *, force: bool = False, jobs: int | None = None) -> Path:
+def write_report(study_dir: Path | str, channels: list[str] | None = None, *, force: bool = False, jobs: int | None = None,
+                 figures: str | None = None) -> Path:
     """Write the figures and ``report/index.html``; returns the path of index.html.
 
     The report is keyed by :func:`report_key`: when ``report/index.html`` was written for the
     same key (nothing new in the store, same settings and code) nothing is written and the
     existing page is returned (``force=True`` redraws). Otherwise the store is read once
     (:func:`stochveh.results.store.load_channels`), every statistic is computed once per group
-    and channel, and the figures are drawn by ``jobs`` worker processes (default: up to 2)
-    while the analysis goes on."""
+    and channel. ``figures`` (default: the study's ``[outputs] figures``, else ``"interactive"``)
+    chooses plotly.js figures that the page draws (:mod:`stochveh.figspec`), matplotlib PNGs
+    drawn by ``jobs`` worker processes (default: up to 2) while the analysis goes on, or both."""
     from ..folder import read_manifest
 
     study_dir = Path(study_dir)
-    read_manifest(study_dir)  # not a study folder, or a damaged study.json: one line
+    manifest = read_manifest(study_dir)  # not a study folder, or a damaged study.json: one line
+    mode = figure_mode(manifest, figures)
     rep = study_dir / "report"
     out = rep / "index.html"
-    key = report_key(study_dir, channels)
+    key = report_key(study_dir, channels, mode)
     if not force and out.exists() and (rep / _KEY_FILE).exists() and (rep / _KEY_FILE).read_text().strip() == key:
         return out
     from .. import open_study
     from ..analysis.sections import FigureWriter
     from ..results.store import load_channels
 
-    from ..folder import read_manifest
-
-    manifest = read_manifest(study_dir)
+    started = time.time_ns()
     ds = load_channels(open_study(study_dir))
     figs = rep / "figures"
     figs.mkdir(parents=True, exist_ok=True)
     from ..analysis.reliability import cached_analysis
 
-    writer = FigureWriter(figs, rep, jobs=jobs)
+    writer = FigureWriter(figs, rep, jobs=jobs, mode=mode)
     writer.share(ds)
     try:
         with cached_analysis(ds):  # the report only reads ds: per-run scalars etc. computed once
@@ -109,6 +121,18 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
             writer.close()
     finally:
         writer.close()
+    if writer.specs:
+        from ..figspec import LOADER_JS, install_plotly_js
+
+        install_plotly_js(rep)
+        page = page.replace("</body>", f'<script src="plotly.min.js"></script><script>{LOADER_JS}</script>\n</body>')
+    keep = {p.name for p in writer.written}
+    for old in [*figs.glob("*.png"), *figs.glob("*.js")]:  # figures of an earlier report that this one does not show
+        try:
+            if old.name not in keep and old.stat().st_mtime_ns < started:
+                old.unlink()
+        except OSError:
+            pass
     atomic_write(out, page)
     atomic_write(rep / _KEY_FILE, key + "\n")
     return out
@@ -119,7 +143,8 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
 
     from ..analysis.reliability import run_groups
     from ..analysis.stats import run_scalars, valid_runs
-    from .plots import plot_channel
+    from ..results.store import safe_file_name
+    from .plots import channel_spec, plot_channel
 
     outputs = manifest.get("outputs", {})
     names = channels or [c["name"] for c in manifest["channels"]]
@@ -181,8 +206,12 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         parts.append(f"<h3>{html.escape(ch)} [{html.escape(unit)}]</h3><p>{html.escape(ds[ch].attrs.get('description', ''))}"
                      f" — {idx.size} runs with finite values.</p>")
         if idx.size and outputs.get("plots", True):
-            for p in plot_channel(ds, ch, figs, outputs.get("percentiles", [5, 95]), outputs.get("max_plot_runs", 200), writer=writer):
-                parts.append(f'<img src="figures/{html.escape(p.name, quote=True)}" alt="{html.escape(p.stem, quote=True)}">')
+            pct, max_runs = outputs.get("percentiles", [5, 95]), outputs.get("max_plot_runs", 200)
+            if writer.mode in ("interactive", "both"):
+                parts.append(writer.add_spec(channel_spec(ds, ch, pct, max_runs), f"{safe_file_name(ch)}_runs"))
+            if writer.mode in ("png", "both"):
+                for p in plot_channel(ds, ch, figs, pct, max_runs, writer=writer):
+                    parts.append(f'<img src="figures/{html.escape(p.name, quote=True)}" alt="{html.escape(p.stem, quote=True)}">')
         if idx.size:
             sc = run_scalars(ds, ch)
             rows = []
@@ -233,7 +262,7 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
 <style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
 table{{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}}td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}
 th{{background:#f0f0f0}}table.kv td:first-child{{font-weight:600;text-align:left}}table.fail td{{text-align:left}}
-img{{max-width:100%;display:block;margin:0.5em 0}}h2{{border-bottom:2px solid #ddd;margin-top:2em}}.err{{color:#b00}}
+img{{max-width:100%;display:block;margin:0.5em 0}}div.plot{{width:100%;margin:0.5em 0}}h2{{border-bottom:2px solid #ddd;margin-top:2em}}.err{{color:#b00}}
 div.tbl{{overflow-x:auto}}</style></head><body>
 {''.join(parts)}
 </body></html>"""

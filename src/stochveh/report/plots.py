@@ -195,3 +195,81 @@ def plot_channel(ds: xr.Dataset, channel: str, out_dir: Path, percentiles=(5.0, 
 
 def _reused_channel_figure(ds, channel, percentiles, max_runs):
     return channel_figure(ds, channel, percentiles, max_runs, reuse=True)
+
+
+def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs: int = 200, buckets: int = 250) -> dict:
+    """:func:`channel_figure` as an interactive plotly.js spec (:mod:`stochveh.figspec`): the same
+    panels (one per group, every run min/max-decimated to ``buckets`` per run so peaks survive,
+    the min-max envelope as a band, the mean, the percentiles dashed) and the last panel with the
+    ensemble standard deviation per group. The legend names each element once; clicking an
+    entry hides that element in every panel. Hovering gives the values; zooming one time axis
+    zooms all."""
+    from .. import figspec as fs
+    from ..analysis.reliability import run_group_labels
+
+    t = np.asarray(ds["time"].values, dtype=float)
+    unit = ds[channel].attrs.get("units", "")
+    idx = valid_runs(ds, channel)
+    x = np.asarray(ds[channel].values)
+    labels = run_group_labels(ds) if ds.attrs.get("group_columns") else group_labels(ds)
+    groups = list(dict.fromkeys(labels[idx])) if idx.size else []
+    n = max(1, len(groups))
+    ncol = 2 if n > 2 else 1
+    nrow = -(-n // ncol)
+    layout, refs = fs.grid(n, ncol, extra_full_row=True, share_x=True, share_y=True, vgap=0.35 / (nrow + 1))
+    ylab = fs.label(channel, unit)
+    data: list[dict] = []
+    notes = []
+    dashes = ("dash", "dot", "dashdot", "longdash")
+    for gi, g in enumerate(groups):
+        xr_, yr_ = refs[gi]
+        c = fs.color(gi)
+        gidx = idx[labels[idx] == g]
+        first = gi == 0
+        st = ensemble_stats(ds, channel, percentiles, runs=gidx)
+        shown = gidx[:: max(1, int(np.ceil(gidx.size / max_runs)))]
+        common = {"xaxis": xr_, "yaxis": yr_, "type": "scatter", "mode": "lines"}
+        if shown.size:
+            td, xd = _minmax_decimate(t, x[shown], buckets)
+            rx, ry = fs.many_lines(td, xd)
+            data.append({**common, "x": rx, "y": ry, "name": "runs", "legendgroup": "runs", "showlegend": first,
+                         "line": {"color": "rgba(140,140,140,0.45)", "width": 0.6}, "hoverinfo": "skip"})
+        tb, lo, hi = _band(t, st["min"].values, st["max"].values, buckets)
+        data.append({**common, "x": fs.arr(tb), "y": fs.arr(lo), "name": "min", "legendgroup": "band", "showlegend": False,
+                     "line": {"width": 0, "color": c}, "hovertemplate": "min %{y:.4g}<extra>" + g + "</extra>"})
+        data.append({**common, "x": fs.arr(tb), "y": fs.arr(hi), "name": "min-max envelope", "legendgroup": "band",
+                     "showlegend": first, "fill": "tonexty", "fillcolor": fs.rgba(c, 0.18), "line": {"width": 0, "color": c},
+                     "hovertemplate": "max %{y:.4g}<extra>" + g + "</extra>"})
+        tm, ym = _minmax_decimate(t, st["mean"].values, buckets)
+        data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": "mean", "legendgroup": "mean", "showlegend": first,
+                     "line": {"color": c, "width": 1.6}, "hovertemplate": "mean %{y:.4g}<extra>" + g + "</extra>"})
+        for q, dash in zip(percentiles, dashes):
+            tq, yq = _minmax_decimate(t, st[f"p{q:g}".replace(".", "_")].values, buckets)
+            data.append({**common, "x": fs.arr(tq), "y": fs.arr(yq), "name": f"p{q:g} percentile", "legendgroup": f"p{q:g}",
+                         "showlegend": first, "line": {"color": c, "width": 1.0, "dash": dash},
+                         "hovertemplate": f"p{q:g} " + "%{y:.4g}<extra>" + g + "</extra>"})
+        notes.append(fs.panel_title((g + ": " if g else "") + f"{gidx.size} runs"
+                                    + (f" ({shown.size} drawn)" if shown.size < gidx.size else ""), xr_, yr_, layout))
+        layout[fs.axis_name("y", gi)]["title"] = {"text": ylab, "font": {"size": 10}}
+        if gi + ncol >= n:  # the bottom panel of each column; the others share (match) its time axis
+            layout[fs.axis_name("x", gi)]["title"] = {"text": "time [s]", "font": {"size": 10}}
+        else:
+            layout[fs.axis_name("x", gi)]["showticklabels"] = False
+        st_g = st["std"].values
+        ts, ys = _minmax_decimate(t, st_g, buckets)
+        data.append({"type": "scatter", "mode": "lines", "xaxis": refs[-1][0], "yaxis": refs[-1][1], "x": fs.arr(ts),
+                     "y": fs.arr(ys), "name": g or "std", "legend": "legend2", "line": {"color": c, "width": 1.1},
+                     "hovertemplate": "std %{y:.4g}<extra>" + (g or "") + "</extra>"})
+    k = len(refs) - 1
+    layout[fs.axis_name("x", k)]["title"] = {"text": "time [s]"}
+    layout[fs.axis_name("y", k)]["title"] = {"text": "std of " + ylab, "font": {"size": 10}}
+    notes.append(fs.panel_title("standard deviation over the ensemble" + (", one line per group" if len(groups) > 1 else ""),
+                                *refs[-1], layout))
+    lower = layout[fs.axis_name("y", k)]["domain"]
+    layout["annotations"] = notes
+    layout["legend"] = {"orientation": "h", "x": 0.0, "xanchor": "left", "y": 1.0 + 0.2 / (nrow + 1), "yanchor": "bottom",
+                        "font": {"size": 10}}
+    layout["legend2"] = {"x": 1.0, "xanchor": "right", "y": lower[1], "yanchor": "top", "font": {"size": 9},
+                         "bgcolor": "rgba(255,255,255,0.7)"}
+    title = f"{channel}: runs, envelope, mean and {', '.join(f'p{q:g}' for q in percentiles)} percentiles"
+    return fs.figure(data, layout, title=title, height=int(150 + 190 * (nrow + 1)))

@@ -134,6 +134,9 @@ class OutputsSection(_Strict):
     percentiles: list[float] = Field(default_factory=lambda: [5.0, 95.0])
     report: bool = True
     plots: bool = True
+    # interactive: plotly.js figures drawn by the browser (fast; each has a PNG download button);
+    # png: matplotlib PNG files (for documents); both (stochveh.figspec explains the choice)
+    figures: Literal["interactive", "png", "both"] = "interactive"
     max_plot_runs: int = Field(200, ge=1)
 
     @field_validator("percentiles")
