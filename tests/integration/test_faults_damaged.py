@@ -206,7 +206,7 @@ def test_torn_and_flipped_chunks_are_not_done_anywhere(results, ref):
     _check(status, 0)
     out = status["stdout"]
     assert f"{N - 2} done, 0 failed, 0 running, 0 pending, 2 damaged" in out
-    assert "damaged r000003: its results chunk cannot be read (RuntimeError: Zstd" in out
+    assert "damaged r000003: its results chunk cannot be read (the Blosc header gives " in out  # torn: refused before decoding
     assert "damaged r000007: its results chunk fails its checksum (torn, lost or altered)" in out
     _check(report, 0)
     page = (d / "report" / "index.html").read_text()

@@ -220,6 +220,18 @@ def check_block(arr, index: int, checksum: str | None) -> tuple[np.ndarray | Non
     """(block, "") when run ``index``'s chunk reads back with ``checksum``; else (None, reason)."""
     if not checksum:
         return None, "no checksum recorded"
+    meta = _direct_meta(arr)
+    if meta is not None and len(meta.shape) == 3:  # our layout: decoded here (a torn Blosc chunk is refused, not decoded)
+        from .chunkio import ChunkError, read_chunk
+
+        block = np.empty(meta.chunks[1:], dtype=np.float64)
+        try:
+            read_chunk(meta, (int(index), 0, 0), block)
+        except ChunkError as exc:
+            return None, f"its results chunk cannot be read ({exc})"
+        if block_checksum(block) != checksum:
+            return None, "its results chunk fails its checksum (torn, lost or altered)"
+        return block, ""
     try:
         block = np.asarray(arr[index])
     except Exception as exc:  # noqa: BLE001 - a torn chunk fails to decompress
@@ -227,6 +239,18 @@ def check_block(arr, index: int, checksum: str | None) -> tuple[np.ndarray | Non
     if block_checksum(block) != checksum:
         return None, "its results chunk fails its checksum (torn, lost or altered)"
     return block, ""
+
+
+def _direct_meta(arr):
+    """The :mod:`~stochveh.results.chunkio` metadata of a zarr array opened from a local folder
+    (None when it is not the simple layout or not local: then zarr decodes)."""
+    from .chunkio import read_meta
+
+    try:
+        folder = Path(arr.store_path.store.root) / arr.store_path.path
+        return read_meta(folder)
+    except Exception:  # noqa: BLE001 - not a local store, odd metadata: zarr reads it
+        return None
 
 
 # -- done records: the catalog's "done" facts, kept with each run ------------------------------
@@ -412,7 +436,35 @@ def _read_verified(zpath: Path, rows: list[dict], n_runs: int) -> np.ndarray | N
     """Every chunk in one read (zarr decodes them concurrently), then each done row checked
     against its checksum exactly as :func:`verify_rows` does (a bad one turns ``damaged``); rows
     of runs that are not done are NaN. ``None`` when the read fails (a torn chunk does not
-    decode): the caller then reads run by run, so one bad chunk cannot hide the others."""
+    decode): the caller then reads run by run, so one bad chunk cannot hide the others.
+
+    A store of the simple layout (:mod:`~stochveh.results.chunkio`) is decoded chunk by chunk
+    straight into the result, each chunk checked as it is decoded; others go through zarr."""
+    from .chunkio import read_meta, read_runs
+
+    meta = read_meta(zpath / "data")
+    if meta is not None and len(meta.shape) == 3 and meta.chunks == (1, *meta.shape[1:]):
+        data = np.empty(meta.shape, dtype=np.float64)
+        done = np.zeros(meta.shape[0], dtype=bool)
+        jobs = []
+        for row in rows:
+            i = row["idx"]
+            if row["status"] != "done" or i >= meta.shape[0]:
+                continue
+            if not row["checksum"]:
+                row["status"] = "damaged"
+                row["error"] = "no checksum recorded; `stochveh resume` runs it again"
+                continue
+            jobs.append((i, row["checksum"]))
+            done[i] = True
+        bad = read_runs(meta, data, jobs)
+        for row in rows:
+            why = bad.get(row["idx"]) if row["status"] == "done" else None
+            if why:
+                row["status"] = "damaged"
+                row["error"] = f"{why}; `stochveh resume` runs it again"
+        data[~done] = np.nan
+        return data
     try:
         data = np.asarray(open_data(zpath)[:], dtype=np.float64)
         if not data.flags.writeable:
@@ -439,8 +491,8 @@ def verify_run(path: Path, index: int, checksum: str | None) -> bool:
     """True when run ``index``'s chunk reads back with the recorded checksum."""
     if not checksum:
         return False
-    try:
-        return block_checksum(read_run(path, index)) == checksum
+    try:  # through check_block: a torn Blosc chunk is refused, never decoded
+        return check_block(open_data(Path(path)), index, checksum)[0] is not None
     except Exception:
         return False
 
@@ -525,18 +577,28 @@ def open_study(path):
 
             raise SpecError(study_dir, "", "a study folder made by `stochveh run` or `stochveh prepare` (no study.json)")
         raise StoreError(f"{study_dir}: no results.zarr (`stochveh repair {study_dir}` creates it, then `stochveh resume`)")
-    data_arr = open_data(zpath)  # unreadable metadata of the data array: one line naming its file
-    lazy_duck_arrays()
-    try:  # the group's attributes and the small arrays, straight from zarr (xarray's open_zarr costs 0.25 s more)
-        import zarr
+    from .chunkio import read_meta, read_whole
 
-        root = zarr.open_group(str(zpath), mode="r", zarr_format=3)
-        attrs = dict(root.attrs)
+    try:
+        data_arr = read_meta(zpath / "data")  # our simple layout: read without zarr (chunkio)
+    except (OSError, ValueError):
+        data_arr = None
+    if data_arr is None:
+        data_arr = open_data(zpath)  # unreadable metadata of the data array: one line naming its file
+    lazy_duck_arrays()
+    try:  # the group's attributes and the small arrays (xarray's open_zarr costs 0.25 s more)
+        attrs = dict(json.loads((zpath / "zarr.json").read_bytes())["attributes"])
         channels = attrs.pop("channels")
         factors = attrs.pop("factors")
         n_runs = int(data_arr.shape[0])
-        time_values = np.asarray(root["time"][:])
-        design_values, unit_values = np.asarray(root["design"][:]), np.asarray(root["unit_design"][:])
+        small = {}
+        for name in ("time", "design", "unit_design"):
+            small[name] = read_whole(zpath / name)
+            if small[name] is None:
+                import zarr
+
+                small[name] = np.asarray(zarr.open_array(str(zpath / name), mode="r")[:])
+        time_values, design_values, unit_values = small["time"], small["design"], small["unit_design"]
         if time_values.shape != (data_arr.shape[2],) or design_values.shape != (n_runs, len(factors)) \
                 or unit_values.shape != design_values.shape or len(channels) != data_arr.shape[1]:
             raise ValueError("the arrays' shapes do not agree")
@@ -703,12 +765,19 @@ def _label_design(ds, zpath: Path, study_dir: Path, manifest: dict, factors: lis
 def _applied_values(zpath: Path, study_dir: Path, manifest: dict, n_runs: int):
     """(values, parameter paths, units, factor names) from the store's ``applied`` array, or
     for stores written before it existed from ``runs/<id>/run.toml``; None without factors."""
-    import zarr
+    from .chunkio import read_meta, read_whole
 
     try:
-        arr = zarr.open_array(str(zpath / "applied"), mode="r")
-        at = dict(arr.attrs)
-        return np.asarray(arr[:], dtype=float), list(at["parameters"]), list(at["units"]), list(at["factors"])
+        meta = read_meta(zpath / "applied")
+        vals = read_whole(zpath / "applied") if meta is not None else None
+        if vals is not None:
+            at = meta.attrs
+        else:
+            import zarr
+
+            arr = zarr.open_array(str(zpath / "applied"), mode="r")
+            at, vals = dict(arr.attrs), np.asarray(arr[:], dtype=float)
+        return vals, list(at["parameters"]), list(at["units"]), list(at["factors"])
     except Exception:  # noqa: BLE001 - older store: rebuild from the run specs
         pass
     facs = manifest.get("factors", [])
