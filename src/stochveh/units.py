@@ -20,13 +20,83 @@ _PREFERRED = ("m", "s", "kg", "Hz", "m/s", "m/s^2", "m/s^3", "N", "N/m", "N*s/m"
               "rad/s", "W", "J")
 
 
+class _Remembered:
+    """Conversions pint made before, kept on disk across processes (user cache folder, next to
+    pint's own definitions cache; one file per pint version). A report or an export converts a
+    handful of quantity strings ("17 mph", "71 MPa"), and importing pint plus building its
+    registry costs 0.3-0.5 s, more than the rest of opening a study: with the answers remembered
+    exactly as pint gave them (JSON keeps every float bit), pint is imported only for text it
+    has not seen. Nothing is remembered when the folder cannot be written."""
+
+    FORMAT = 1
+
+    def __init__(self):
+        self.path = None
+        self.known: dict = {}
+        self.new: dict = {}
+        try:
+            from importlib.metadata import version
+
+            import platformdirs
+
+            folder = platformdirs.user_cache_path("stochveh", appauthor=False) / "units"
+            self.path = folder / f"pint-{version('pint')}-v{self.FORMAT}.json"
+            import json
+
+            data = json.loads(self.path.read_text())
+            self.known = data if isinstance(data, dict) else {}
+        except Exception:  # noqa: BLE001 - no cache yet, unreadable or no cache folder: ask pint
+            self.known = {}
+
+    def get(self, key: str, compute):
+        if key in self.known:
+            return self.known[key]
+        value = compute()
+        self.known[key] = value
+        if self.path is not None:
+            if not self.new:
+                import atexit
+
+                atexit.register(self.save)
+            self.new[key] = value
+        return value
+
+    def save(self) -> None:
+        if not self.new or self.path is None:
+            return
+        import json
+        import os
+
+        try:
+            try:
+                old = json.loads(self.path.read_text())
+            except (OSError, ValueError):
+                old = {}
+            merged = {**(old if isinstance(old, dict) else {}), **self.new}
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+            tmp.write_text(json.dumps(merged, sort_keys=True))
+            os.replace(tmp, self.path)
+            self.new = {}
+        except OSError:  # a read-only cache folder: pint answers again next time
+            pass
+
+
+@functools.lru_cache(maxsize=1)
+def _remembered() -> _Remembered:
+    return _Remembered()
+
+
 @functools.lru_cache(maxsize=1)
 def _display_map() -> dict[str, str]:
-    reg = ureg()
-    out = {"dimensionless": "1"}
-    for u in _PREFERRED:
-        out.setdefault(str(reg.parse_expression(u).dimensionality), u)
-    return out
+    def compute():
+        reg = ureg()
+        out = {"dimensionless": "1"}
+        for u in _PREFERRED:
+            out.setdefault(str(reg.parse_expression(u).dimensionality), u)
+        return out
+
+    return dict(_remembered().get("display:" + "|".join(_PREFERRED), compute))
 
 
 @functools.lru_cache(maxsize=1)
@@ -51,8 +121,9 @@ def dimension_of(unit: str) -> str:
 
 @functools.lru_cache(maxsize=256)
 def _dimension_of(unit: str) -> str:
-    reg = ureg()
-    return str(reg.parse_expression(unit).dimensionality) if unit not in ("", "1") else "dimensionless"
+    if unit in ("", "1"):
+        return "dimensionless"
+    return str(_remembered().get("dim:" + unit, lambda: str(ureg().parse_expression(unit).dimensionality)))
 
 
 def display_unit(dimension: str) -> str:
@@ -62,12 +133,16 @@ def display_unit(dimension: str) -> str:
 
 @functools.lru_cache(maxsize=4096)
 def _parse(text: str) -> tuple[float, str]:
-    reg = ureg()
-    q = reg.Quantity(text)
-    if not isinstance(q, reg.Quantity):  # a bare number in a string
-        return float(q), "dimensionless"
-    base = q.to_base_units()
-    return float(base.magnitude), str(base.dimensionality)
+    def compute():
+        reg = ureg()
+        q = reg.Quantity(text)
+        if not isinstance(q, reg.Quantity):  # a bare number in a string
+            return [float(q), "dimensionless"]
+        base = q.to_base_units()
+        return [float(base.magnitude), str(base.dimensionality)]
+
+    mag, dim = _remembered().get("q:" + text, compute)
+    return float(mag), str(dim)
 
 
 def parse_quantity(text: str) -> tuple[float, str]:
