@@ -116,19 +116,21 @@ def _measures_batch(z: np.ndarray, ranked: bool) -> dict[str, np.ndarray]:
     return {"simple": simple, "partial": partial, "src": srcs, "r2": r2}
 
 
-def _all_measures(z: np.ndarray) -> dict[str, np.ndarray]:
-    lin = _measures_batch(z, ranked=False)
-    rk = _measures_batch(z, ranked=True)
-    return {
-        "pearson": lin["simple"],
-        "spearman": rk["simple"],
-        "pcc": lin["partial"],
-        "prcc": rk["partial"],
-        "src": lin["src"],
-        "srrc": rk["src"],
-        "r2_src": lin["r2"],
-        "r2_srrc": rk["r2"],
-    }
+_LINEAR = {"pearson": "simple", "pcc": "partial", "src": "src", "r2_src": "r2"}
+_RANKED = {"spearman": "simple", "prcc": "partial", "srrc": "src", "r2_srrc": "r2"}
+
+
+def _all_measures(z: np.ndarray, measures=CORRELATION_MEASURES) -> dict[str, np.ndarray]:
+    """Every measure of ``measures`` (and its R^2) for each of the B designs in ``z`` (B, n, d+1);
+    the linear or the rank pass is skipped when no measure needs it (each is computed on its own,
+    so the values do not depend on which others are asked for)."""
+    out = {}
+    want = set(measures) | {"r2_" + m for m in measures if m in ("src", "srrc")}
+    for table, ranked in ((_LINEAR, False), (_RANKED, True)):
+        if want & set(table):
+            res = _measures_batch(z, ranked=ranked)
+            out.update({k: res[v] for k, v in table.items()})
+    return out
 
 
 def _clean_xy(X, y, factors=None) -> tuple[np.ndarray, np.ndarray, list[str], int]:
@@ -163,56 +165,97 @@ def correlation_indices(
     rank regression for src / srrc, NaN for the others). ``n_boot = 0`` skips the bootstrap.
     A constant factor gets NaN everywhere; pcc/src need ``n > d + 1`` rows.
     """
+    _check_correlation_args(measures, conf)
+    X, y, names, dropped = _clean_xy(X, y, factors)
+    res = _correlation_batch([(X, y, dropped)], measures, n_boot, conf, seed)[0]
+    if isinstance(res, SpecError):
+        raise res
+    return _correlation_dataset(res, measures, names, conf, n_boot)
+
+
+def _check_correlation_args(measures, conf) -> None:
     unknown = [m for m in measures if m not in CORRELATION_MEASURES]
     if unknown:
         raise SpecError("<analysis>", "measures", f"names among {', '.join(CORRELATION_MEASURES)}", unknown)
     if not 0.0 < conf < 1.0:
         raise SpecError("<analysis>", "conf", "a confidence level strictly between 0 and 1", conf)
-    X, y, names, dropped = _clean_xy(X, y, factors)
-    n, d = X.shape
-    if n < 3:
-        raise SpecError("<analysis>", "y", "at least 3 runs with finite outputs", n)
-    if np.ptp(y) == 0:
-        raise SpecError("<analysis>", "y", "an output that varies between runs", float(y[0]))
-    z = np.concatenate([X, y[:, None]], axis=1)[None]
-    point = _all_measures(z)
-    value = np.stack([point[m][0] for m in measures])
-    low = np.full_like(value, np.nan)
-    high = np.full_like(value, np.nan)
-    if n_boot:
-        if n_boot < 20:
-            raise SpecError("<analysis>", "n_boot", "0 (no intervals) or at least 20 resamples", n_boot)
-        rng = np.random.default_rng(seed)
-        chunk = max(1, int(2e6 // max(1, n * (d + 1))))
-        boots: dict[str, list[np.ndarray]] = {m: [] for m in measures}
-        done = 0
-        while done < n_boot:
-            b = min(chunk, n_boot - done)
-            idx = rng.integers(0, n, size=(b, n))
-            res = _all_measures(z[0][idx])
-            for m in measures:
-                boots[m].append(res[m])
-            done += b
-        alpha = 1.0 - conf
-        for i, m in enumerate(measures):
-            arr = np.concatenate(boots[m])
-            with np.errstate(invalid="ignore"):
-                good = np.isfinite(arr).sum(axis=0) >= max(10, n_boot // 2)
-                q = np.full((2, d), np.nan)
-                if good.any():
-                    q[:, good] = np.nanquantile(arr[:, good], [alpha / 2, 1 - alpha / 2], axis=0)
-            low[i], high[i] = q
-    r2 = np.array([point["r2_" + m][0] if m in ("src", "srrc") else np.nan for m in measures])
+
+
+def _correlation_dataset(res: dict, measures, names, conf, n_boot) -> xr.Dataset:
     return xr.Dataset(
         {
-            "value": (("measure", "factor"), value),
-            "low": (("measure", "factor"), low),
-            "high": (("measure", "factor"), high),
-            "r2": ("measure", r2),
+            "value": (("measure", "factor"), res["value"]),
+            "low": (("measure", "factor"), res["low"]),
+            "high": (("measure", "factor"), res["high"]),
+            "r2": ("measure", res["r2"]),
         },
         coords={"measure": list(measures), "factor": names},
-        attrs={"n": n, "n_excluded": dropped, "conf": conf, "n_boot": int(n_boot), "method": "correlation"},
+        attrs={"n": res["n"], "n_excluded": res["dropped"], "conf": conf, "n_boot": int(n_boot), "method": "correlation"},
     )
+
+
+def _correlation_batch(items, measures, n_boot: int, conf: float, seed) -> list:
+    """:func:`correlation_indices` of several designs at once: ``items`` are cleaned
+    ``(X, y, dropped)``; returns per item a dict (``value``, ``low``, ``high`` (measure,
+    factor), ``r2``, ``n``, ``dropped``) or the :class:`SpecError` it raises. Designs with the
+    same number of rows share one batched computation of the point values and of the
+    bootstrap (each design's resamples are drawn from its own generator seeded with ``seed``,
+    exactly as one call would), so the numbers are those of one call per design."""
+    out: list = [None] * len(items)
+    if n_boot and n_boot < 20:
+        err = SpecError("<analysis>", "n_boot", "0 (no intervals) or at least 20 resamples", n_boot)
+    else:
+        err = None
+    by_n: dict[int, list[int]] = {}
+    for k, (X, y, _) in enumerate(items):
+        n = X.shape[0]
+        if n < 3:
+            out[k] = SpecError("<analysis>", "y", "at least 3 runs with finite outputs", n)
+        elif np.ptp(y) == 0:
+            out[k] = SpecError("<analysis>", "y", "an output that varies between runs", float(y[0]))
+        elif err is not None:
+            out[k] = err
+        else:
+            by_n.setdefault(n, []).append(k)
+    for n, ks in by_n.items():
+        d = items[ks[0]][0].shape[1]
+        z = np.stack([np.concatenate([items[k][0], items[k][1][:, None]], axis=1) for k in ks])
+        point = _all_measures(z, measures)
+        boots: dict[str, np.ndarray] = {}
+        if n_boot:
+            chunk = max(1, int(2e6 // max(1, n * (d + 1))))
+            # every design draws the same resample indices (same seed, same n): one draw, all designs
+            draws = []
+            rng = np.random.default_rng(seed)
+            done = 0
+            while done < n_boot:
+                b = min(chunk, n_boot - done)
+                draws.append(rng.integers(0, n, size=(b, n)))
+                done += b
+            parts: dict[str, list[np.ndarray]] = {m: [] for m in measures}
+            for idx in draws:
+                zb = z[:, idx].reshape(len(ks) * idx.shape[0], n, d + 1)
+                res = _all_measures(zb, measures)
+                for m in measures:
+                    parts[m].append(res[m].reshape(len(ks), idx.shape[0], d))
+            boots = {m: np.concatenate(parts[m], axis=1) for m in measures}
+        alpha = 1.0 - conf
+        for j, k in enumerate(ks):
+            value = np.stack([point[m][j] for m in measures])
+            low = np.full_like(value, np.nan)
+            high = np.full_like(value, np.nan)
+            if n_boot:
+                for i, m in enumerate(measures):
+                    arr = boots[m][j]
+                    with np.errstate(invalid="ignore"):
+                        good = np.isfinite(arr).sum(axis=0) >= max(10, n_boot // 2)
+                        q = np.full((2, d), np.nan)
+                        if good.any():
+                            q[:, good] = np.nanquantile(arr[:, good], [alpha / 2, 1 - alpha / 2], axis=0)
+                    low[i], high[i] = q
+            r2 = np.array([point["r2_" + m][j] if m in ("src", "srrc") else np.nan for m in measures])
+            out[k] = {"value": value, "low": low, "high": high, "r2": r2, "n": n, "dropped": items[k][2]}
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -534,6 +577,9 @@ def sensitivity_from_study(
         res.attrs.update({"channel": channel, "metric": metric, "group": label,
                           "runs": _summary(ds, channel, metric, time, y, gruns)})
         return res
+    if method == "correlation":  # every group in one batched computation (the same numbers as one call per group)
+        return _correlation_by_group(ds, channel, metric, time, y, names, yv, groups, measures,
+                                     500 if n_boot is None else n_boot, conf, seed)
     parts, summaries = [], []
     for i, (label, gruns) in enumerate(groups):
         pos, _ = design_rows(ds, i)
@@ -544,6 +590,44 @@ def sensitivity_from_study(
     out = xr.concat(parts, dim=xr.DataArray([g[0] for g in groups], dims="group", name="group"),
                     data_vars="all", coords="minimal", combine_attrs="drop_conflicts")
     out.attrs.update({"channel": channel, "metric": metric, "group": "per group", "method": method,
+                      "runs": "; ".join(summaries), "n_groups": len(groups)})
+    return out
+
+
+def _correlation_by_group(ds, channel, metric, time, y, names, yv, groups, measures, n_boot, conf, seed) -> xr.Dataset:
+    """The per-group result of :func:`sensitivity_from_study` for the correlation measures: the
+    Dataset that concatenating one :func:`correlation_indices` per group gives, computed at once."""
+    _check_correlation_args(measures, conf)
+    X = _ordered(ds["design"])
+    nom = nominal_mask(ds)
+    items = []
+    for i in range(len(groups)):
+        pos, _ = design_rows(ds, i)
+        pos = pos[~nom[pos]]
+        Xc, yc, _, dropped = _clean_xy(X[pos], yv[pos], names)
+        items.append((Xc, yc, dropped))
+    res = _correlation_batch(items, measures, n_boot, conf, seed)
+    for r in res:
+        if isinstance(r, SpecError):
+            raise r
+    attrs = {"n": res[0]["n"], "n_excluded": res[0]["dropped"], "conf": conf, "n_boot": int(n_boot), "method": "correlation"}
+    for key, field in (("n", "n"), ("n_excluded", "dropped")):  # combine_attrs="drop_conflicts"
+        if any(r[field] != res[0][field] for r in res):
+            del attrs[key]
+    labels = [g[0] for g in groups]
+    out = xr.Dataset(
+        {
+            "value": (("group", "measure", "factor"), np.stack([r["value"] for r in res])),
+            "low": (("group", "measure", "factor"), np.stack([r["low"] for r in res])),
+            "high": (("group", "measure", "factor"), np.stack([r["high"] for r in res])),
+            "r2": (("group", "measure"), np.stack([r["r2"] for r in res])),
+            "n_runs": ("group", np.array([int(r["n"]) for r in res], dtype=np.int64)),
+        },
+        coords={"group": np.asarray(labels), "measure": np.asarray(list(measures)), "factor": np.asarray(names)},
+        attrs=attrs,
+    )
+    summaries = [f"{label}: {_summary(ds, channel, metric, time, y, gruns)}" for label, gruns in groups]
+    out.attrs.update({"channel": channel, "metric": metric, "group": "per group", "method": "correlation",
                       "runs": "; ".join(summaries), "n_groups": len(groups)})
     return out
 
@@ -628,7 +712,9 @@ def time_resolved_sensitivity(
     gsel = list(range(len(groups))) if per_group else [group]
     vals = np.full((len(gsel), len(names), edges.size - 1), np.nan)
     sel = None
-    for w in range(edges.size - 1):
+    if method == "correlation":  # every window and group at once: the numbers of one call per window and group
+        sel = _time_resolved_correlation(ds, channel, metric, edges, gsel, names, index, seed, vals)
+    for w in range(edges.size - 1 if method != "correlation" else 0):
         lo, hi = edges[w], edges[w + 1]
         win = (lo, hi) if w == edges.size - 2 else (lo, hi - 1e-12 * max(1.0, abs(hi)))
         yv, sel = study_output(ds, channel, metric, win)
@@ -653,6 +739,68 @@ def time_resolved_sensitivity(
     if len(groups) > 1:
         attrs["group"] = design_rows(ds, group)[1]
     return xr.DataArray(vals[0], dims=("factor", "time"), coords=coords, name=f"{index}", attrs=attrs)
+
+
+def _window_outputs(ds, channel, metric, edges) -> tuple[np.ndarray, RunSelection]:
+    """``study_output(ds, channel, metric, window)`` of every window of ``edges`` (the last one
+    closed): an array (window, run), NaN for excluded runs, and the run selection. The same
+    reductions as :func:`~stochveh.analysis.reliability.run_metric` on the same rows."""
+    from .reliability import reduce_time, valid_runs
+
+    sel = valid_runs(ds, channel)
+    da = ds[channel]
+    if [d for d in da.dims if d not in ("run", "time")]:
+        raise SpecError("<dataset>", channel, "a channel with dims (run, time)", list(da.dims))
+    allruns = np.asarray(ds["run"].values)
+    pos = np.flatnonzero(np.isin(allruns, sel.used))
+    vals = np.asarray(da.transpose("run", "time").values)
+    tv = np.asarray(ds["time"].values)
+    out = np.full((edges.size - 1, allruns.size), np.nan)
+    for w in range(edges.size - 1):
+        lo, hi = edges[w], edges[w + 1]
+        t1 = hi if w == edges.size - 2 else hi - 1e-12 * max(1.0, abs(hi))
+        tm = (tv >= lo) & (tv <= t1)
+        if not tm.any():
+            raise SpecError("<analysis>", "time", "a window containing at least one sample", (lo, t1))
+        on = np.flatnonzero(tm)
+        win = vals[:, on[0]:on[-1] + 1] if on[-1] - on[0] + 1 == on.size else vals[:, tm]
+        arr = np.asarray(win[pos], dtype=float)
+        out[w, pos] = reduce_time(arr, metric, axis=1) if arr.size else np.zeros(0)
+    return out, sel
+
+
+def _time_resolved_correlation(ds, channel, metric, edges, gsel, names, index, seed, vals) -> RunSelection:
+    """Fill ``vals`` (group, factor, window) with the correlation ``index`` of each window's
+    output for the groups ``gsel`` (indices, or [None] for the whole study) -- what
+    :func:`sensitivity_from_study` gives per window and group with ``n_boot=0``, computed in one
+    batch. A window whose output does not vary stays NaN."""
+    yw, sel = _window_outputs(ds, channel, metric, edges)
+    if "status" in ds:
+        yw[:, text_array(ds["status"].values) != "done"] = np.nan
+    nom = nominal_mask(ds)
+    yw[:, nom] = np.nan
+    X = _ordered(ds["design"])
+    groups = run_groups(ds)
+    rows = []
+    for g in gsel:
+        if g is None and len(groups) == 1:
+            pos = np.arange(ds.sizes["run"])
+        else:
+            pos, _ = design_rows(ds, g)
+        rows.append(pos[~nom[pos]])
+    items, where = [], []
+    for w in range(edges.size - 1):
+        for gi, pos in enumerate(rows):
+            Xc, yc, _, dropped = _clean_xy(X[pos], yw[w, pos], names)
+            items.append((Xc, yc, dropped))
+            where.append((gi, w))
+    for (gi, w), r in zip(where, _correlation_batch(items, (index,), 0, 0.95, seed)):
+        if isinstance(r, SpecError):
+            if "varies" not in r.expected:
+                raise r
+            continue
+        vals[gi, :, w] = r["value"][0]
+    return sel
 
 
 # ---------------------------------------------------------------------------------------------
