@@ -19,9 +19,10 @@ are excluded per study and counted; the nominal runs are left out of the distrib
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from ..errors import SpecError
 from .fatigue import GENERIC_STEEL, SNCurve, fatigue_ensemble
@@ -36,9 +37,88 @@ def two_sample_tests(a, b) -> dict[str, float]:
         raise SpecError("<analysis>", "samples", "at least one finite value in each sample", (a.size, b.size))
     if np.ptp(np.concatenate([a, b])) == 0:
         return {"ks_stat": 0.0, "ks_p": 1.0, "mw_stat": 0.5 * a.size * b.size, "mw_p": 1.0}
-    ks = stats.ks_2samp(a, b)
-    mw = stats.mannwhitneyu(a, b, alternative="two-sided")
-    return {"ks_stat": float(ks.statistic), "ks_p": float(ks.pvalue), "mw_stat": float(mw.statistic), "mw_p": float(mw.pvalue)}
+    ks = ks_two_sample(a, b)
+    mw = mann_whitney(a, b)
+    return {"ks_stat": ks[0], "ks_p": ks[1], "mw_stat": mw[0], "mw_p": mw[1]}
+
+
+#: largest n_a * n_b for which :func:`ks_two_sample` counts lattice paths itself
+KS_EXACT_CELLS = 40_000
+
+
+def ks_two_sample(a, b) -> tuple[float, float]:
+    """Two-sided two-sample Kolmogorov-Smirnov ``(D, p)``, exact, as ``scipy.stats.ks_2samp``
+    (method ``auto``) gives it for these sizes.
+
+    ``D = max_y |F_a(y) - F_b(y)|`` over the pooled sample, rounded to the lattice of the
+    ranks: with ``g = gcd(n_a, n_b)``, ``L = n_a n_b / g`` and ``h = round(D L)``, ``D = h / L``.
+    Under the null hypothesis every ordering of the pooled sample is equally likely, i.e. every
+    monotone lattice path from (0, 0) to (n_a, n_b) (i values of a and j of b below y) among the
+    ``C(n_a + n_b, n_a)``; the path stays inside the band ``|i n_b - j n_a| < h g`` exactly
+    when its largest ``|F_a - F_b|`` is below ``D``. So ``p = P(D' >= D) = 1 - inside / C``,
+    counted with integers (no rounding until the one division; Hodges 1958 for the
+    lattice-path form). Larger samples (``n_a n_b >`` :data:`KS_EXACT_CELLS`) are left to scipy."""
+    a = np.sort(np.asarray(a, dtype=float))
+    b = np.sort(np.asarray(b, dtype=float))
+    n1, n2 = a.size, b.size
+    if n1 * n2 > KS_EXACT_CELLS:
+        from scipy import stats
+
+        res = stats.ks_2samp(a, b)
+        return float(res.statistic), float(res.pvalue)
+    pooled = np.concatenate([a, b])
+    diff = np.searchsorted(a, pooled, side="right") / n1 - np.searchsorted(b, pooled, side="right") / n2
+    d = max(float(np.clip(-np.min(diff), 0, 1)), float(np.max(diff)))
+    g = math.gcd(n1, n2)
+    lcm = (n1 // g) * n2
+    h = int(np.round(d * lcm))
+    d = h * 1.0 / lcm
+    if h == 0:
+        return d, 1.0
+    band = h * g
+    row = [1 if j * n1 < band else 0 for j in range(n2 + 1)]  # i = 0: |0 - j n_a| < band, then blocked
+    for j in range(1, n2 + 1):
+        row[j] = row[j - 1] if row[j] else 0
+    for i in range(1, n1 + 1):
+        new = [0] * (n2 + 1)
+        for j in range(n2 + 1):
+            if abs(i * n2 - j * n1) < band:
+                new[j] = row[j] + (new[j - 1] if j else 0)
+        row = new
+    total = math.comb(n1 + n2, n1)
+    p = (total - row[n2]) / total
+    return d, min(max(p, 0.0), 1.0)
+
+
+def mann_whitney(a, b) -> tuple[float, float]:
+    """Two-sided Mann-Whitney ``(U_a, p)`` as ``scipy.stats.mannwhitneyu`` (method ``auto``,
+    continuity correction) gives it: ``U_a = R_a - n_a (n_a + 1) / 2`` from the average ranks
+    of the pooled sample; for samples of more than 8 values each, or with ties, the normal
+    approximation with the tie correction, ``z = (max(U_a, U_b) - n_a n_b / 2 - 1/2) / s``,
+    ``s^2 = n_a n_b / 12 ((n + 1) - sum(t^3 - t) / (n (n - 1)))`` and ``p = 2 Phi(-z)``
+    (clipped to 1). Small samples without ties (scipy's exact distribution) are left to scipy."""
+    from scipy.special import ndtr
+
+    from .sensitivity import average_ranks
+
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    n1, n2 = a.size, b.size
+    xy = np.concatenate([a, b])
+    t = np.unique(xy, return_counts=True)[1].astype(float)
+    if not (n1 > 8 and n2 > 8) and not np.any(t > 1):
+        from scipy import stats
+
+        res = stats.mannwhitneyu(a, b, alternative="two-sided")
+        return float(res.statistic), float(res.pvalue)
+    ranks = average_ranks(xy, axis=-1)
+    u1 = np.sum(ranks[:n1]) - n1 * (n1 + 1) / 2
+    u = np.maximum(u1, n1 * n2 - u1)
+    n = n1 + n2
+    s = np.sqrt(n1 * n2 / 12 * ((n + 1) - np.sum(t**3 - t) / (n * (n - 1))))
+    z = (u - n1 * n2 / 2 - 0.5) / s
+    p = np.clip(ndtr(-z) * 2, 0.0, 1.0)
+    return float(u1), float(p)
 
 
 def compare_studies(

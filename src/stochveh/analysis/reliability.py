@@ -36,8 +36,8 @@ Extreme values (small probabilities)
     When few or no runs exceed ``u`` the binomial estimate is 0 with a wide interval. A
     generalised extreme-value model fitted to the per-run maxima extrapolates into the tail:
     GEV ``F(y) = exp(-(1 + xi (y - mu)/sigma)^(-1/xi))`` (Gumbel is the limit ``xi -> 0``:
-    ``F(y) = exp(-exp(-(y - mu)/sigma))``), fitted by maximum likelihood (``scipy.stats``;
-    note scipy's ``genextreme`` shape is ``c = -xi``). Its uncertainty comes from a parametric
+    ``F(y) = exp(-exp(-(y - mu)/sigma))``), fitted by maximum likelihood (:func:`gumbel_mle`;
+    the GEV with ``scipy.stats``, whose ``genextreme`` shape is ``c = -xi``). Its uncertainty comes from a parametric
     bootstrap: ``B`` samples of size ``n`` drawn from the fitted model are refitted, and the
     percentile interval of the bootstrap estimates of ``P(Y > u)`` (or the return level) is
     reported. Per-run maxima are maxima over a run's duration, so the fitted ``F`` is the
@@ -52,7 +52,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from ..errors import SpecError
 
@@ -411,7 +410,9 @@ def wilson_interval(k: int, n: int, conf: float = 0.95) -> tuple[float, float]:
     conf = _check_conf(conf)
     if n <= 0:
         return (0.0, 1.0)
-    z = float(stats.norm.ppf(0.5 + conf / 2.0))
+    from scipy.special import ndtri  # the standard normal quantile (scipy.stats.norm.ppf is this)
+
+    z = float(ndtri(0.5 + conf / 2.0))
     p = k / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2.0 * n)) / denom
@@ -426,9 +427,11 @@ def clopper_pearson_interval(k: int, n: int, conf: float = 0.95) -> tuple[float,
     conf = _check_conf(conf)
     if n <= 0:
         return (0.0, 1.0)
+    from scipy.special import betaincinv  # the beta quantile (the same values as scipy.stats.beta.ppf)
+
     alpha = 1.0 - conf
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(alpha / 2.0, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1.0 - alpha / 2.0, k + 1, n - k))
+    lo = 0.0 if k == 0 else float(betaincinv(k, n - k + 1, alpha / 2.0))
+    hi = 1.0 if k == n else float(betaincinv(k + 1, n - k, 1.0 - alpha / 2.0))
     return (lo, hi)
 
 
@@ -537,9 +540,7 @@ class ExtremeFit:
 
     @property
     def dist(self):
-        if self.model == "gumbel":
-            return stats.gumbel_r(loc=self.loc, scale=self.scale)
-        return stats.genextreme(-self.shape, loc=self.loc, scale=self.scale)
+        return _dist(self.model, self.loc, self.scale, self.shape)
 
     def exceedance(self, threshold: float) -> float:
         """Model ``P(Y > threshold)`` (survival function)."""
@@ -700,9 +701,48 @@ def gumbel_mle(samples) -> tuple[np.ndarray, np.ndarray]:
     return loc.reshape(shape), s.reshape(shape)
 
 
+class Gumbel:
+    """The Gumbel (maximum) distribution with location ``loc`` and scale ``scale`` (arrays
+    broadcast): ``F(y) = exp(-exp(-z))``, ``z = (y - loc) / scale``. The methods of a frozen
+    ``scipy.stats.gumbel_r`` that the tail model uses, with the same arithmetic (so the same
+    values to the last bit for finite arguments), without importing ``scipy.stats`` (0.4 s) --
+    the report's default tail model is this one."""
+
+    def __init__(self, loc, scale):
+        self.loc, self.scale = loc, scale
+
+    def _z(self, y):
+        return np.asarray((np.asarray(y, dtype=float) - self.loc) / self.scale)
+
+    def cdf(self, y):
+        return np.exp(-np.exp(-self._z(y)))
+
+    def sf(self, y):
+        from scipy.special import expm1
+
+        return -expm1(-np.exp(-self._z(y)))
+
+    def logpdf(self, y):
+        z = self._z(y)
+        return -z - np.exp(-z) - np.log(self.scale)
+
+    def ppf(self, q):
+        return -np.log(-np.log(np.asarray(q, dtype=float))) * self.scale + self.loc
+
+    def isf(self, p):
+        return -np.log(-np.log1p(-np.asarray(p, dtype=float))) * self.scale + self.loc
+
+    def rvs(self, size=None, random_state=None):
+        """Draws by inverting uniform variates of ``random_state`` (a numpy Generator)."""
+        u = random_state.uniform(size=size)
+        return -np.log(-np.log(u)) * self.scale + self.loc
+
+
 def _dist(model: str, loc: float, scale: float, shape: float):
     if model == "gumbel":
-        return stats.gumbel_r(loc=loc, scale=scale)
+        return Gumbel(loc, scale)
+    from scipy import stats
+
     return stats.genextreme(-shape, loc=loc, scale=scale)
 
 
@@ -710,6 +750,8 @@ def _fit_params(y: np.ndarray, model: str, start: tuple[float, float, float] | N
     if model == "gumbel":
         loc, scale = gumbel_mle(y)
         return float(loc), float(scale), 0.0
+    from scipy import stats
+
     if start is not None:
         c, loc, scale = stats.genextreme.fit(y, -start[2], loc=start[0], scale=start[1])
     else:

@@ -43,7 +43,6 @@ import json
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from ..errors import SpecError
 from .reliability import RunSelection, new_axes, nominal_mask, run_groups, run_metric, text_array
@@ -58,6 +57,28 @@ MORRIS_LEVELS_DEFAULT = 4
 # ---------------------------------------------------------------------------------------------
 # correlation / regression measures
 # ---------------------------------------------------------------------------------------------
+
+
+def average_ranks(z: np.ndarray, axis: int = -2) -> np.ndarray:
+    """Ranks 1..n along ``axis``, ties sharing the mean of their ranks (the 'average' method of
+    ``scipy.stats.rankdata``: the same values, without importing scipy.stats). A slice holding
+    a NaN is all NaN (rankdata's ``nan_policy='propagate'``)."""
+    a = np.moveaxis(np.asarray(z, dtype=float), axis, -1)
+    n = a.shape[-1]
+    order = np.argsort(a, axis=-1, kind="stable")
+    srt = np.take_along_axis(a, order, axis=-1)
+    idx = np.broadcast_to(np.arange(n), srt.shape)
+    first = np.ones(srt.shape, dtype=bool)
+    first[..., 1:] = srt[..., 1:] != srt[..., :-1]
+    last = np.ones(srt.shape, dtype=bool)
+    last[..., :-1] = first[..., 1:]
+    start = np.maximum.accumulate(np.where(first, idx, 0), axis=-1)
+    end = np.flip(np.minimum.accumulate(np.flip(np.where(last, idx, n - 1), axis=-1), axis=-1), axis=-1)
+    ranks = np.empty(srt.shape, dtype=float)
+    np.put_along_axis(ranks, order, 0.5 * (start + end + 2), axis=-1)
+    if n:
+        ranks = np.where(np.isnan(a).any(axis=-1, keepdims=True), np.nan, ranks)
+    return np.moveaxis(ranks, -1, axis)
 
 
 def _standardise(z: np.ndarray) -> np.ndarray:
@@ -81,7 +102,7 @@ def _measures_batch(z: np.ndarray, ranked: bool) -> dict[str, np.ndarray]:
     of the others (``beta_j = 0``, ``R^2 = 1``) is undefined (NaN). Collinear factors (a
     singular ``C``) make every PCC/SRC of that resample undefined (NaN)."""
     if ranked:
-        z = stats.rankdata(z, axis=-2)
+        z = average_ranks(z, axis=-2)
     zs = _standardise(z)
     n = z.shape[-2]
     d = z.shape[-1] - 1
