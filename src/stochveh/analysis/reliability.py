@@ -104,12 +104,22 @@ def text_array(values) -> np.ndarray:
 
 def nominal_mask(ds: xr.Dataset) -> np.ndarray:
     """True for nominal runs (design.csv ``sample == -1``, written when ``include_nominal``)."""
-    if "sample" in ds and ds["sample"].dims == ("run",):
-        try:
-            return np.asarray(ds["sample"].values).astype(float) < 0
-        except (TypeError, ValueError):
-            pass
-    return np.zeros(ds.sizes["run"], dtype=bool)
+    def compute():
+        var = ds.variables.get("sample")
+        if var is not None and var.dims == ("run",):
+            try:
+                return np.asarray(var.values).astype(float) < 0
+            except (TypeError, ValueError):
+                pass
+        return np.zeros(ds.sizes["run"], dtype=bool)
+
+    return memoised(ds, ("nominal",), "sample" if "sample" in ds.variables else None, compute).copy()
+
+
+def status_text(ds: xr.Dataset) -> np.ndarray:
+    """The runs' ``status`` as ``str`` (:func:`text_array`), computed once per Dataset inside
+    :func:`cached_analysis`; callers get their own copy."""
+    return memoised(ds, ("status",), "status", lambda: text_array(ds.variables["status"].values)).copy()
 
 
 _MEMO: dict[int, tuple] = {}
@@ -190,13 +200,13 @@ def valid_runs(
             excluded["nominal"] = tuple(int(r) for r in runs[nom])
             keep &= ~nom
     if "status" in ds:
-        status = text_array(ds["status"].values)
+        status = status_text(ds)
         for reason in sorted(set(status[keep]) - {"done"}):
             bad = keep & (status == reason)
             excluded[reason] = tuple(int(r) for r in runs[bad])
             keep &= ~bad
     if variables is None:
-        names = [str(v) for v in ds.data_vars if "time" in ds[v].dims and "run" in ds[v].dims]
+        names = _channel_names(ds)
     else:
         names = [variables] if isinstance(variables, str) else list(variables)
     finite = np.ones(runs.size, dtype=bool)
@@ -212,7 +222,8 @@ def valid_runs(
 
 
 def _channel_names(ds: xr.Dataset) -> list[str]:
-    return [str(v) for v in ds.data_vars if "time" in ds[v].dims and "run" in ds[v].dims]
+    coords = set(ds.coords)  # data variables, in store order, from their Variables (no DataArray built per name)
+    return [str(k) for k, var in ds.variables.items() if k not in coords and "time" in var.dims and "run" in var.dims]
 
 
 def channel_names(ds: xr.Dataset) -> list[str]:
@@ -320,7 +331,8 @@ def group_columns(ds: xr.Dataset) -> list[str]:
 def _label_values(ds: xr.Dataset, col: str) -> np.ndarray:
     from ..results.store import label_values
 
-    return label_values(ds, col)
+    name = f"{col}_label" if f"{col}_label" in ds.variables else col
+    return memoised(ds, ("label", col), name, lambda: label_values(ds, col)).copy()
 
 
 def run_groups(ds: xr.Dataset) -> list[tuple[str, np.ndarray]]:
@@ -382,7 +394,7 @@ def nominal_run(ds: xr.Dataset, runs_subset=None) -> int | None:
     if runs_subset is not None:
         mask &= np.isin(np.asarray(ds["run"].values), np.asarray(runs_subset))
     if "status" in ds:
-        mask &= text_array(ds["status"].values) == "done"
+        mask &= status_text(ds) == "done"
     idx = np.flatnonzero(mask)
     return int(ds["run"].values[idx[0]]) if idx.size else None
 

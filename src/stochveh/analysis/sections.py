@@ -440,11 +440,14 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
 
 
 def _cell(res, m, f) -> str:
-    v = res["value"].sel(measure=m, factor=f).item()
+    return _cell_text(res["value"].sel(measure=m, factor=f).item(), res["low"].sel(measure=m, factor=f).item(),
+                      res["high"].sel(measure=m, factor=f).item())
+
+
+def _cell_text(v, lo, hi) -> str:
+    v, lo, hi = float(v), float(lo), float(hi)
     if not np.isfinite(v):
         return "undefined"
-    lo = res["low"].sel(measure=m, factor=f).item()
-    hi = res["high"].sel(measure=m, factor=f).item()
     return f"{v:.3f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{v:.3f}"
 
 
@@ -453,11 +456,14 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     labels = [str(g) for g in res["group"].values]
     factors = [str(f) for f in res["factor"].values]
     rows = []
-    if method == "correlation":
-        for f in factors:
-            rows.append([f] + [_cell(res.isel(group=k), measure, f) for k in range(len(labels))])
+    if method == "correlation":  # plain arrays (group, measure, factor): no xarray selection per cell
+        mi = [str(x) for x in res["measure"].values].index(measure)
+        val, low, high = (np.asarray(res[k].values)[:, mi, :] for k in ("value", "low", "high"))
+        for j, f in enumerate(factors):
+            rows.append([f] + [_cell_text(val[k, j], low[k, j], high[k, j]) for k in range(len(labels))])
         if measure in ("src", "srrc"):
-            rows.append(["R²"] + [_fmt(float(res["r2"].isel(group=k).sel(measure=measure))) for k in range(len(labels))])
+            r2 = np.asarray(res["r2"].values)[:, mi]
+            rows.append(["R²"] + [_fmt(float(r2[k])) for k in range(len(labels))])
         title = measure.upper()
     elif method == "sobol":
         for f in factors:
@@ -468,7 +474,8 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
         for f in factors:
             rows.append([f] + [f"{res['mu_star'].isel(group=k).sel(factor=f).item():.4g}" for k in range(len(labels))])
         title = "Morris mu*"
-    rows.append(["runs"] + [str(int(res["n_runs"].isel(group=k))) for k in range(len(labels))])
+    n_runs = np.asarray(res["n_runs"].values)
+    rows.append(["runs"] + [str(int(n_runs[k])) for k in range(len(labels))])
     out = f"<h3>{html.escape(ch)} {html.escape(metric)}: {html.escape(title)} by group</h3>"
     out += _table(["factor"] + labels, rows)
     first = res.isel(group=0)

@@ -45,7 +45,7 @@ import numpy as np
 import xarray as xr
 
 from ..errors import SpecError
-from .reliability import RunSelection, new_axes, nominal_mask, run_groups, run_metric, text_array
+from .reliability import RunSelection, new_axes, nominal_mask, run_groups, run_metric, status_text, text_array
 
 CORRELATION_MEASURES = ("pearson", "spearman", "pcc", "prcc", "src", "srrc")
 SIGNED = CORRELATION_MEASURES + ("mu",)
@@ -580,7 +580,7 @@ def sensitivity_from_study(
         if yv.size != ds.sizes["run"]:
             raise SpecError("<analysis>", "y", f"{ds.sizes['run']} values in run order", yv.size)
         if "status" in ds:
-            yv[text_array(ds["status"].values) != "done"] = np.nan
+            yv[status_text(ds) != "done"] = np.nan
         yv[nominal_mask(ds)] = np.nan
     kw = dict(method=method, measures=measures, n_boot=n_boot, conf=conf, seed=seed)
     if pool or len(groups) == 1:
@@ -797,7 +797,7 @@ def _time_resolved_correlation(ds, channel, metric, edges, gsel, names, index, s
     batch. A window whose output does not vary stays NaN."""
     yw, sel = _window_outputs(ds, channel, metric, edges)
     if "status" in ds:
-        yw[:, text_array(ds["status"].values) != "done"] = np.nan
+        yw[:, status_text(ds) != "done"] = np.nan
     nom = nominal_mask(ds)
     yw[:, nom] = np.nan
     X = _ordered(ds["design"])
