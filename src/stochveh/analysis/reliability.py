@@ -399,6 +399,17 @@ def nominal_run(ds: xr.Dataset, runs_subset=None) -> int | None:
     return int(ds["run"].values[idx[0]]) if idx.size else None
 
 
+def run_row(ds: xr.Dataset, name: str, run) -> np.ndarray:
+    """The values of variable ``name`` (dims ``run``, ...) for the run with coordinate value ``run``
+    (``ds[name].sel(run=run).values`` without building DataArrays)."""
+    runs = memoised(ds, ("runs",), None, lambda: np.asarray(ds["run"].values))
+    pos = np.flatnonzero(runs == run)
+    if not pos.size:
+        raise KeyError(run)
+    var = ds.variables[name]
+    return np.asarray(var.values).take(int(pos[0]), axis=var.dims.index("run"))
+
+
 def finite_values(values) -> tuple[np.ndarray, int]:
     """Drop NaN / inf entries of a 1-D array; return (finite values, number dropped)."""
     y = np.asarray(values, dtype=float).ravel()

@@ -542,8 +542,8 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
             else:
                 ref_runs, ref_label = rel.reference_runs(ds, gruns) if multi else (gruns, "")
                 nom = rel.nominal_run(ds, ref_runs if multi else None)
-                if nom is not None and np.all(np.isfinite(ds[ch].sel(run=nom).values)):
-                    base = float(rel.reduce_time(np.asarray(ds[ch].sel(run=nom).values, dtype=float), metric))
+                if nom is not None and np.all(np.isfinite(rel.run_row(ds, ch, nom))):
+                    base = float(rel.reduce_time(np.asarray(rel.run_row(ds, ch, nom), dtype=float), metric))
                     how = f"{factor:g} × nominal" + (f" of {ref_label}" if has_pops else "")
                 else:
                     yr, _ = rel.run_metric(ds, ch, metric, runs_subset=ref_runs if multi else None)
