@@ -130,8 +130,14 @@ def compare_studies(
     fatigue: bool = True,
     sn: SNCurve = GENERIC_STEEL,
     transfer: float | dict = 1.0,
+    runs_a=None,
+    runs_b=None,
 ) -> xr.Dataset:
     """Per-channel comparison table of study B against study A (module docstring).
+
+    ``runs_a`` / ``runs_b`` (run values) restrict A and B to those runs -- the same result as
+    comparing ``ds_a.sel(run=runs_a)`` with ``ds_b.sel(run=runs_b)``, without copying the runs
+    out (two populations of one study: pass the study as both).
 
     ``channels`` defaults to the channels both studies have. ``transfer`` is a load-to-stress
     factor (or callable) for every channel, or a dict by channel name. Returns a Dataset over
@@ -154,8 +160,8 @@ def compare_studies(
         cols.setdefault(k, []).append(float(v))
 
     for c in names:
-        ya, sa = run_metric(ds_a, c, metric)
-        yb, sb = run_metric(ds_b, c, metric)
+        ya, sa = run_metric(ds_a, c, metric, runs_subset=runs_a)
+        yb, sb = run_metric(ds_b, c, metric, runs_subset=runs_b)
         a, b = ya.values, yb.values
         put("n_a", a.size)
         put("n_b", b.size)
@@ -176,8 +182,8 @@ def compare_studies(
         has_history = ds_a.sizes.get("time", 1) > 2 and ds_b.sizes.get("time", 1) > 2
         if fatigue and has_history and a.size and b.size:
             tr = transfer.get(c, 1.0) if isinstance(transfer, dict) else transfer
-            fa = fatigue_ensemble(ds_a, c, sn, tr)
-            fb = fatigue_ensemble(ds_b, c, sn, tr)
+            fa = fatigue_ensemble(ds_a, c, sn, tr, runs_subset=runs_a)
+            fb = fatigue_ensemble(ds_b, c, sn, tr, runs_subset=runs_b)
             da, db = float(fa["damage"].mean()), float(fb["damage"].mean())
             la, lb = float(fa["del"].median()), float(fb["del"].median())
             put("damage_mean_a", da)

@@ -619,13 +619,13 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         a_idx = np.flatnonzero(in_cell & (popv == pops[0]))
         for other in pops[1:]:
             b_idx = np.flatnonzero(in_cell & (popv == other))
-            ds_a, ds_b = ds.isel(run=a_idx), ds.isel(run=b_idx)
-            try:
-                res = cmp.compare_studies(ds_a, ds_b, names, metric=metric, fatigue=False)
+            ra, rb = ds["run"].values[a_idx], ds["run"].values[b_idx]
+            try:  # on the study itself, restricted to the two populations' runs (no copy of their data)
+                res = cmp.compare_studies(ds, ds, names, metric=metric, fatigue=False, runs_a=ra, runs_b=rb)
             except SpecError as exc:
                 rows.append([label, other, "-", "-", "-", "-", "-", "-", f"not compared: {exc.expected}"])
                 continue
-            ra, rb = ds["run"].values[a_idx], ds["run"].values[b_idx]
+            ds_a, ds_b = (ds.isel(run=a_idx), ds.isel(run=b_idx)) if not img and names else (None, None)
             for k, ch in enumerate(res["channel"].values):
                 r = res.isel(channel=k)
                 dr = float("nan")
