@@ -439,17 +439,21 @@ def fatigue_ensemble(
     dels = np.zeros(sel.n_used)
     ncyc = np.zeros(sel.n_used)
     rmax = np.zeros(sel.n_used)
-    matrix = np.zeros((range_bins, mean_bins))
-    counts = np.zeros((sel.n_used, range_bins))
+    parts = []
     for i, s in enumerate(stress):
         cyc = rainflow_cycles(s, repeating=repeating)
         damage[i] = miner_damage(cyc, sn)
         dels[i] = damage_equivalent_load(cyc, sn.m, n_eq)
         ncyc[i] = cyc.total
         rmax[i] = float(cyc.range.max()) if len(cyc) else 0.0
-        rm = range_mean_matrix(cyc, r_edges, m_edges)
-        matrix += rm
-        counts[i] = rm.sum(axis=1)
+        parts.append((np.full(len(cyc), float(i)), cyc.range, cyc.mean, cyc.count))
+    # every run's range-mean matrix in one histogram over (run, range, mean): the same bins as
+    # range_mean_matrix per run, and counts are multiples of 1/2, so every sum is exact
+    which, rr, mm, cc = (np.concatenate([p[k] for p in parts]) for k in range(4))
+    per_run, _ = np.histogramdd(np.column_stack([which, rr, mm]), weights=cc,
+                                bins=[np.arange(sel.n_used + 1) - 0.5, r_edges, m_edges])
+    matrix = per_run.sum(axis=0)
+    counts = per_run.sum(axis=2)
     units = ds[channel].attrs.get("units", "")
     return xr.Dataset(
         {

@@ -407,7 +407,8 @@ def run_row(ds: xr.Dataset, name: str, run) -> np.ndarray:
     if not pos.size:
         raise KeyError(run)
     var = ds.variables[name]
-    return np.asarray(var.values).take(int(pos[0]), axis=var.dims.index("run"))
+    axis = var.dims.index("run")
+    return np.asarray(var.values)[(slice(None),) * axis + (int(pos[0]),)]  # a view of the run's values
 
 
 def finite_values(values) -> tuple[np.ndarray, int]:

@@ -57,8 +57,13 @@ def _pname(q: float) -> str:
     return f"p{q:g}".replace(".", "_")
 
 
-def run_scalars(ds: xr.Dataset, channel: str, t_min: float | None = None, t_max: float | None = None) -> xr.Dataset:
-    """Per-run peak (max |x|), max, min, mean, rms and std of ``channel`` over [t_min, t_max].
+SCALARS = ("peak", "max", "min", "mean", "rms", "std")
+
+
+def run_scalars(ds: xr.Dataset, channel: str, t_min: float | None = None, t_max: float | None = None,
+                keys=SCALARS) -> xr.Dataset:
+    """Per-run peak (max |x|), max, min, mean, rms and std of ``channel`` over [t_min, t_max]
+    (``keys``: only those of them; each is a pass over the whole channel).
 
     Runs that are not done, or have non-finite values in the window, get NaN.
     """
@@ -68,7 +73,12 @@ def run_scalars(ds: xr.Dataset, channel: str, t_min: float | None = None, t_max:
         sel &= t >= t_min
     if t_max is not None:
         sel &= t <= t_max
-    keys = ("peak", "max", "min", "mean", "rms", "std")
+    unknown = [k for k in keys if k not in SCALARS]
+    if unknown:
+        from ..errors import SpecError
+
+        raise SpecError("<analysis>", "keys", f"per-run scalars among {', '.join(SCALARS)}", unknown)
+    keys = tuple(k for k in SCALARS if k in keys)
     whole = t_min is None and t_max is None
     x = np.asarray(ds[channel].values) if whole else np.asarray(ds[channel].values)[:, sel]
     ok = np.zeros(x.shape[0], bool)
@@ -81,12 +91,10 @@ def run_scalars(ds: xr.Dataset, channel: str, t_min: float | None = None, t_max:
                                  lambda k=k: reduce_all(np.asarray(x, dtype=float), k))[ok]
     elif ok.any():
         xo = x[ok]
-        res["peak"][ok] = np.abs(xo).max(axis=1)
-        res["max"][ok] = xo.max(axis=1)
-        res["min"][ok] = xo.min(axis=1)
-        res["mean"][ok] = xo.mean(axis=1)
-        res["rms"][ok] = np.sqrt((xo**2).mean(axis=1))
-        res["std"][ok] = xo.std(axis=1)
+        formulas = {"peak": lambda: np.abs(xo).max(axis=1), "max": lambda: xo.max(axis=1), "min": lambda: xo.min(axis=1),
+                    "mean": lambda: xo.mean(axis=1), "rms": lambda: np.sqrt((xo**2).mean(axis=1)), "std": lambda: xo.std(axis=1)}
+        for k in keys:
+            res[k][ok] = formulas[k]()
     out = xr.Dataset({k: ("run", v) for k, v in res.items()}, coords={"run": ds["run"].values})
     out.attrs.update({"channel": channel, "units": ds[channel].attrs.get("units", ""),
                       "n_excluded": int((~ok).sum())})

@@ -213,7 +213,7 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
                 for p in plot_channel(ds, ch, figs, pct, max_runs, writer=writer):
                     parts.append(f'<img src="figures/{html.escape(p.name, quote=True)}" alt="{html.escape(p.stem, quote=True)}">')
         if idx.size:
-            sc = run_scalars(ds, ch)
+            sc = run_scalars(ds, ch, keys=("peak", "rms"))  # the two the table shows
             rows = []
             for label, gruns in groups:
                 gi = idx[np.isin(np.asarray(ds["run"].values)[idx], gruns)]
