@@ -156,9 +156,20 @@ def memoised(ds: xr.Dataset, key: tuple, name: str | None, compute):
     return value
 
 
+#: rows per block of :func:`reduce_all` (about 8 MB of float64 at once: temporaries stay in cache)
+REDUCE_BLOCK_BYTES = 8 << 20
+
+
 def reduce_all(arr: np.ndarray, metric: str) -> np.ndarray:
+    """:func:`reduce_time` of every row of ``arr`` (run, time), a block of rows at a time (each row
+    is reduced on its own, so the values are those of one call on the whole array)."""
+    if not arr.size:
+        return np.zeros(arr.shape[0])
+    rows = max(1, REDUCE_BLOCK_BYTES // max(1, arr[0].nbytes))
     with np.errstate(all="ignore"):  # rows of failed runs are NaN and never used
-        return reduce_time(arr, metric, axis=1) if arr.size else np.zeros(arr.shape[0])
+        if rows >= arr.shape[0]:
+            return reduce_time(arr, metric, axis=1)
+        return np.concatenate([reduce_time(arr[i:i + rows], metric, axis=1) for i in range(0, arr.shape[0], rows)])
 
 
 def finite_rows(ds: xr.Dataset, name: str) -> np.ndarray:
