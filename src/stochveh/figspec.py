@@ -98,6 +98,43 @@ def many_lines(x: np.ndarray, ys: np.ndarray) -> tuple[dict | list, dict | list]
     return arr(xx.ravel()), arr(yy.ravel())
 
 
+def minmax_decimate(t: np.ndarray, y: np.ndarray, buckets: int = 600) -> tuple[np.ndarray, np.ndarray]:
+    """A history (or rows of histories, time last) at screen resolution: per bucket of samples
+    its min and its max (both at the bucket's mid time), so every peak survives. Unchanged when
+    it has at most ``2 * buckets`` samples."""
+    t = np.asarray(t)
+    y = np.asarray(y)
+    n = t.size
+    if n <= 2 * buckets:
+        return t, y
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    lo = np.minimum.reduceat(y, edges[:-1], axis=-1)
+    hi = np.maximum.reduceat(y, edges[:-1], axis=-1)
+    tt = np.repeat(0.5 * (t[edges[:-1]] + t[np.minimum(edges[1:], n) - 1]), 2)
+    return tt, np.stack([lo, hi], axis=-1).reshape(*y.shape[:-1], -1)
+
+
+def minmax_band(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, buckets: int = 600):
+    """A band ``lo <= y <= hi`` at screen resolution: per bucket the lowest ``lo`` and the
+    highest ``hi`` (the band drawn holds the band computed). ``(t, lo, hi)``."""
+    t, lo, hi = np.asarray(t), np.asarray(lo), np.asarray(hi)
+    n = t.size
+    if n <= 2 * buckets:
+        return t, lo, hi
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    tb = 0.5 * (t[edges[:-1]] + t[np.minimum(edges[1:], n) - 1])
+    return tb, np.minimum.reduceat(lo, edges[:-1]), np.maximum.reduceat(hi, edges[:-1])
+
+
+def legend_below(rows: int = 1, **kw) -> tuple[dict, int]:
+    """A horizontal legend at the bottom of the figure, under the x axis title (placed in the
+    container, so plotly.js reserves its height below the axis instead of drawing it over the
+    axis title or the figure title), and the extra figure height in pixels for ``rows`` rows."""
+    leg = {"orientation": "h", "x": 0.0, "xanchor": "left", "yref": "container", "y": 0.0, "yanchor": "bottom",
+           "font": {"size": 10}, **kw}
+    return leg, 10 + 21 * max(1, int(rows))
+
+
 def label(name: str, unit: str = "") -> str:
     """An axis title: ``name [unit]``, the quantity always named."""
     return f"{name} [{unit}]" if unit else name

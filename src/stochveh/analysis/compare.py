@@ -136,39 +136,119 @@ def compare_by_group(ds_a: xr.Dataset, ds_b: xr.Dataset, channels=None, *, pool:
 # ---------------------------------------------------------------------------------------------
 
 
-def plot_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, labels=("A", "B"), ax=None, percentiles=(5.0, 95.0)):
-    """Both ensembles' min-max bands, percentile bands and means over time on one axes."""
+def _envelope_stats(ds: xr.Dataset, channel: str, percentiles):
+    """Ensemble statistics over the runs the comparison uses (done, finite, nominal left out)."""
+    from .reliability import valid_runs
     from .stats import ensemble_stats
 
+    used = valid_runs(ds, channel).used
+    idx = np.flatnonzero(np.isin(np.asarray(ds["run"].values), used))
+    return ensemble_stats(ds, channel, percentiles, runs=idx)
+
+
+def _pname(q: float) -> str:
+    return f"p{q:g}".replace(".", "_")
+
+
+def plot_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, labels=("A", "B"), ax=None, percentiles=(5.0, 95.0),
+                            title: str = ""):
+    """Both ensembles' min-max bands, percentile bands and means over time on one axes (the runs
+    the comparison uses: done, finite, nominal runs left out; the run count in the legend)."""
     fig, ax = new_axes(ax, (7.0, 4.0))
+    lo, hi = _pname(percentiles[0]), _pname(percentiles[-1])
     for k, (ds, lab) in enumerate(zip((ds_a, ds_b), labels)):
-        st = ensemble_stats(ds, channel, percentiles)
+        st = _envelope_stats(ds, channel, percentiles)
         t = np.asarray(st["time"].values)
         col = f"C{k}"
-        lo, hi = (f"p{percentiles[0]:g}".replace(".", "_"), f"p{percentiles[1]:g}".replace(".", "_"))
         ax.fill_between(t, st["min"].values, st["max"].values, color=col, alpha=0.12, lw=0, label=f"{lab} min-max ({st.attrs['n_runs']} runs)")
-        ax.fill_between(t, st[lo].values, st[hi].values, color=col, alpha=0.25, lw=0, label=f"{lab} p{percentiles[0]:g}-p{percentiles[1]:g}")
+        ax.fill_between(t, st[lo].values, st[hi].values, color=col, alpha=0.25, lw=0, label=f"{lab} p{percentiles[0]:g}-p{percentiles[-1]:g}")
         ax.plot(t, st["mean"].values, color=col, lw=1.2, label=f"{lab} mean")
     units = ds_a[channel].attrs.get("units", "")
     ax.set_xlabel("time [s]")
     ax.set_ylabel(f"{channel} [{units}]" if units else channel)
     ax.legend(fontsize=7, ncol=2)
     ax.grid(True, alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=9)
     return ax
 
 
-def plot_metric_distributions(a, b, labels=("A", "B"), ax=None, xlabel: str = ""):
+def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, labels=("A", "B"), percentiles=(5.0, 95.0), *,
+                            title: str = "", buckets: int = 600) -> dict:
+    """:func:`plot_overlaid_envelopes` as an interactive plotly.js spec (:mod:`stochveh.figspec`):
+    per study the min-max band, the percentile band and the mean, each history min/max-decimated
+    to ``buckets`` per band so that peaks survive (a band drawn holds the band computed). The
+    legend (below the time axis) names each element with its study, the percentiles and the run
+    count; clicking an entry hides it. Hovering gives the values at a time."""
+    from .. import figspec as fs
+
+    data: list[dict] = []
+    p0, p1 = percentiles[0], percentiles[-1]
+    for k, (ds, lab) in enumerate(zip((ds_a, ds_b), labels)):
+        st = _envelope_stats(ds, channel, percentiles)
+        t = np.asarray(st["time"].values, dtype=float)
+        c = fs.color(k)
+        common = {"type": "scatter", "mode": "lines"}
+        for lo_name, hi_name, text, alpha in (("min", "max", f"min-max ({st.attrs['n_runs']} runs)", 0.12),
+                                               (_pname(p0), _pname(p1), f"p{p0:g}-p{p1:g}", 0.28)):
+            tb, lo, hi = fs.minmax_band(t, st[lo_name].values, st[hi_name].values, buckets)
+            group = {"legendgroup": f"{lab} {lo_name}"}  # the band's lower edge hides with the band
+            data.append({**common, **group, "x": fs.arr(tb), "y": fs.arr(lo), "name": f"{lab} {lo_name}", "showlegend": False,
+                         "line": {"width": 0, "color": c},
+                         "hovertemplate": f"{lo_name} " + "%{y:.4g}<extra>" + str(lab) + "</extra>"})
+            data.append({**common, **group, "x": fs.arr(tb), "y": fs.arr(hi), "name": f"{lab} {text}", "fill": "tonexty",
+                         "fillcolor": fs.rgba(c, alpha), "line": {"width": 0, "color": c},
+                         "hovertemplate": f"{hi_name} " + "%{y:.4g}<extra>" + str(lab) + "</extra>"})
+        tm, ym = fs.minmax_decimate(t, st["mean"].values, buckets)
+        data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": f"{lab} mean", "line": {"color": c, "width": 1.4},
+                     "hovertemplate": "mean %{y:.4g}<extra>" + str(lab) + "</extra>"})
+    units = ds_a[channel].attrs.get("units", "")
+    legend, extra = fs.legend_below(2, entrywidth=1.0 / 3.0, entrywidthmode="fraction")
+    layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": True, "zeroline": False},
+              "yaxis": {"title": {"text": fs.label(channel, units)}, "showgrid": True, "zeroline": False},
+              "legend": legend}
+    return fs.figure(data, layout, title=title or f"{channel}: {labels[0]} vs {labels[1]}", height=400 + extra)
+
+
+def _ecdf(values) -> tuple[np.ndarray, np.ndarray]:
+    """The empirical CDF of the finite ``values`` as a post-step line (from 0 at the smallest)."""
+    y, _ = finite_values(values)
+    y = np.sort(y)
+    if not y.size:
+        return y, y
+    return np.concatenate([[y[0]], y]), np.concatenate([[0.0], np.arange(1, y.size + 1) / y.size])
+
+
+def plot_metric_distributions(a, b, labels=("A", "B"), ax=None, xlabel: str = "", title: str = ""):
     """Empirical CDFs of a per-run scalar for the two studies (the KS statistic is their
     largest vertical distance)."""
     fig, ax = new_axes(ax, (6.0, 4.0))
     for k, (v, lab) in enumerate(zip((a, b), labels)):
-        y, _ = finite_values(v)
-        y = np.sort(y)
-        if y.size:
-            ax.step(np.concatenate([[y[0]], y]), np.concatenate([[0.0], np.arange(1, y.size + 1) / y.size]), where="post", color=f"C{k}", label=f"{lab} (n = {y.size})")
+        x, p = _ecdf(v)
+        if x.size:
+            ax.step(x, p, where="post", color=f"C{k}", label=f"{lab} (n = {x.size - 1})")
     ax.set_xlabel(xlabel)
     ax.set_ylabel("empirical CDF")
     ax.set_ylim(0, 1.02)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=9)
     return ax
+
+
+def spec_metric_distributions(a, b, labels=("A", "B"), xlabel: str = "", title: str = "") -> dict:
+    """:func:`plot_metric_distributions` as an interactive plotly.js spec (:mod:`stochveh.figspec`):
+    both empirical CDFs as step lines, the sample size of each in the legend."""
+    from .. import figspec as fs
+
+    data = []
+    for k, (v, lab) in enumerate(zip((a, b), labels)):
+        x, p = _ecdf(v)
+        if x.size:
+            data.append({"type": "scatter", "mode": "lines", "x": fs.arr(x, "f8"), "y": fs.arr(p), "name": f"{lab} (n = {x.size - 1})",
+                         "line": {"color": fs.color(k), "width": 1.5, "shape": "hv"},
+                         "hovertemplate": "%{x:.6g}: F = %{y:.3f}<extra>" + str(lab) + "</extra>"})
+    layout = {"xaxis": {"title": {"text": xlabel or "per-run value"}, "showgrid": True, "zeroline": False},
+              "yaxis": {"title": {"text": "empirical CDF"}, "range": [0.0, 1.02], "showgrid": True, "zeroline": False}}
+    return fs.figure(data, layout, title=title or f"{labels[0]} vs {labels[1]}: empirical CDFs", height=400)

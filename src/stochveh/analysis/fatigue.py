@@ -524,21 +524,34 @@ def plot_cycle_histogram(result: xr.Dataset, ax=None):
     return ax
 
 
+def _spectrum(sub: xr.Dataset, edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Cumulative cycle spectrum of a group: at each range-bin edge ``S`` the cycles per run
+    (mean over the group's runs) with range >= S, held over the bin (the last bin's value up
+    to the last edge); NaN where no cycle is left (a log axis has no zero)."""
+    hist = np.asarray(sub["range_counts"].values).mean(axis=0)
+    cum = np.cumsum(hist[::-1])[::-1]
+    y = np.append(cum, cum[-1])
+    return np.asarray(edges, dtype=float), np.where(y > 0, y, np.nan)
+
+
+def _spectrum_parts(result: xr.Dataset, per_group):
+    """``[(legend label, x, y)]`` of the groups with runs, and the range-bin edges."""
+    edges = np.asarray(result["range_mean"].attrs["range_edges"])
+    out = []
+    for label, sub in per_group or [("", result)]:
+        n = int(np.asarray(sub["run"].values).size)
+        if n:
+            out.append((f"{label or 'all runs'} ({n} runs)", *_spectrum(sub, edges)))
+    return out
+
+
 def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=None):
     """Cumulative cycle spectrum per group: cycles per run with stress range >= S (log scale),
     one step line per population x grid cell (``per_group``: ``[(label, result subset)]``;
     the whole ``result`` when None). Each group's spectrum is the mean over its own runs."""
     fig, ax = new_axes(ax, (7.0, 4.2), left=0.85)
-    parts = per_group or [("", result)]
-    edges = np.asarray(result["range_mean"].attrs["range_edges"])
-    for k, (label, sub) in enumerate(parts):
-        runs = np.asarray(sub["run"].values)
-        if runs.size == 0:
-            continue
-        hist = np.asarray(sub["range_counts"].values).mean(axis=0)
-        cum = np.cumsum(hist[::-1])[::-1]
-        ax.step(edges[:-1], np.where(cum > 0, cum, np.nan), where="post", color=f"C{k % 10}", lw=1.2,
-                label=f"{label or 'all runs'} ({runs.size} runs)")
+    for k, (label, x, y) in enumerate(_spectrum_parts(result, per_group)):
+        ax.step(x, y, where="post", color=f"C{k % 10}", lw=1.2, label=label)
     ax.set_yscale("log")
     ax.set_xlabel("stress range S [Pa]")
     ax.set_ylabel("cycles per run with range ≥ S")
@@ -548,24 +561,52 @@ def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=No
     return ax
 
 
+def spec_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None) -> dict:
+    """:func:`plot_cycle_spectra` as an interactive plotly.js spec (:mod:`stochveh.figspec`): the
+    same step line per group on a log axis, the legend (below the axes, one entry per group
+    with its run count) hides a group on a click; hovering gives S and the cycles per run."""
+    from .. import figspec as fs
+
+    parts = _spectrum_parts(result, per_group)
+    data = [{"type": "scatter", "mode": "lines", "x": fs.arr(x), "y": fs.arr(y), "name": label,
+             "line": {"color": fs.color(k), "width": 1.4, "shape": "hv"},
+             "hovertemplate": "S ≥ %{x:.4g} Pa: %{y:.4g} cycles per run<extra>" + label + "</extra>"}
+            for k, (label, x, y) in enumerate(parts)]
+    rows = -(-len(parts) // 2) if max((len(p[0]) for p in parts), default=0) < 60 else len(parts)
+    legend, extra = fs.legend_below(rows)
+    layout = {"xaxis": {"title": {"text": "stress range S [Pa]"}, "showgrid": True, "zeroline": False},
+              "yaxis": {"title": {"text": "cycles per run with range ≥ S"}, "type": "log", "showgrid": True,
+                        "exponentformat": "power"},
+              "legend": legend}
+    return fs.figure(data, layout, title=f"Rainflow spectrum: {result.attrs.get('channel', '')}", height=380 + extra)
+
+
+def _damage_parts(per_group):
+    """``[(label with run count, finite damages, their runs)]`` per group, and whether the
+    damages span more than a decade (then a log axis)."""
+    out = []
+    for label, sub in per_group:
+        d = np.asarray(sub["damage"].values, dtype=float)
+        ok = np.isfinite(d)
+        out.append((f"{label or 'all runs'} ({int(ok.sum())} runs)", d[ok], np.asarray(sub["run"].values)[ok]))
+    pos = np.concatenate([d[d > 0] for _, d, _ in out]) if out else np.zeros(0)
+    return out, bool(pos.size >= 2 and pos.max() / pos.min() > 10.0)
+
+
 def plot_damage_by_group(per_group, ax=None, channel: str = ""):
     """Miner damage per run for each group: a box (quartiles, median) with every run as a dot,
     log scale when the damage spans more than a decade; the run count in each label."""
     from .reliability import label_margin
 
-    n = max(1, len(per_group))
-    data, labels = [], []
-    for label, sub in per_group:
-        d, _ = finite_values(np.asarray(sub["damage"].values))
-        data.append(d)
-        labels.append(f"{label or 'all runs'} ({d.size} runs)")
+    parts, log = _damage_parts(per_group)
+    n = max(1, len(parts))
+    labels = [p[0] for p in parts]
     fig, ax = new_axes(ax, (7.5, 1.4 + 0.42 * n), left=label_margin(labels, 7), bottom=0.55, top=0.4)
-    if data:
-        ax.boxplot(data, orientation="horizontal", tick_labels=labels, widths=0.6, showfliers=False)
-        for k, d in enumerate(data):
+    if parts:
+        ax.boxplot([p[1] for p in parts], orientation="horizontal", tick_labels=labels, widths=0.6, showfliers=False)
+        for k, (_, d, _) in enumerate(parts):
             ax.plot(d, np.full(d.size, k + 1.0) + np.linspace(-0.15, 0.15, d.size), "o", ms=2.5, color="C0", alpha=0.6)
-        allpos = np.concatenate([d[d > 0] for d in data]) if any((d > 0).any() for d in data) else np.zeros(0)
-        if allpos.size >= 2 and allpos.max() / allpos.min() > 10.0:
+        if log:
             ax.set_xscale("log")
     ax.invert_yaxis()
     ax.tick_params(axis="y", labelsize=7)
@@ -573,6 +614,27 @@ def plot_damage_by_group(per_group, ax=None, channel: str = ""):
     ax.set_title(f"Damage per run by group: {channel}", fontsize=10)
     ax.grid(True, axis="x", which="both", alpha=0.3)
     return ax
+
+
+def spec_damage_by_group(per_group, channel: str = "") -> dict:
+    """:func:`plot_damage_by_group` as an interactive plotly.js spec (:mod:`stochveh.figspec`): a
+    horizontal box per group (quartiles, median; whiskers to the furthest run within 1.5 IQR)
+    with every run as a dot (hovering a dot names its run), first group on top, log axis when
+    the damage spans more than a decade."""
+    from .. import figspec as fs
+
+    parts, log = _damage_parts(per_group)
+    data = [{"type": "box", "orientation": "h", "x": fs.arr(d), "name": label, "showlegend": False,
+             "boxpoints": "all", "jitter": 0.5, "pointpos": 0.0, "marker": {"color": fs.COLORS[0], "size": 4, "opacity": 0.6},
+             "line": {"color": "#333333", "width": 1.0}, "fillcolor": "rgba(255,255,255,0)",
+             "text": [f"run {int(r)}" for r in runs]}
+            for label, d, runs in parts]
+    layout = {"xaxis": {"title": {"text": "Miner damage per run [-]"}, "type": "log" if log else "linear", "showgrid": True,
+                        "zeroline": False, "exponentformat": "power"},
+              "yaxis": {"title": {"text": "group (population x grid cell)", "font": {"size": 10}}, "autorange": "reversed",
+                        "automargin": True, "tickfont": {"size": 10}, "type": "category"},
+              "showlegend": False}
+    return fs.figure(data, layout, title=f"Damage per run by group: {channel}", height=130 + 42 * max(1, len(parts)))
 
 
 def plot_range_mean(result: xr.Dataset, ax=None):

@@ -357,8 +357,10 @@ def fatigue_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: dict |
                 float(np.percentile(sub_res["del"].values, 95)), 1.0 / float(np.max(dg)) if np.max(dg) > 0 else float("inf"),
             ])
         parts.append(f"<h3>{html.escape(ch)}</h3><p>{html.escape(res.attrs['excluded'])}.</p>")
-        parts.append(figs.save(fat.plot_cycle_spectra(ds, res, per_group), f"fatigue_cycles_{ch}"))
-        parts.append(figs.save(fat.plot_damage_by_group(per_group, channel=ch), f"fatigue_damage_{ch}"))
+        parts.append(figs.figure(f"fatigue_cycles_{ch}", spec=lambda: fat.spec_cycle_spectra(ds, res, per_group),
+                                 png=lambda: fat.plot_cycle_spectra(ds, res, per_group)))
+        parts.append(figs.figure(f"fatigue_damage_{ch}", spec=lambda: fat.spec_damage_by_group(per_group, channel=ch),
+                                 png=lambda: fat.plot_damage_by_group(per_group, channel=ch)))
     if rows:
         parts.insert(2 if placeholder else 1, _table(
             ["channel", "transfer", "runs", "cycles (median)", "damage median", "damage mean", "damage max",
@@ -635,9 +637,7 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                 rows.append([label, other, str(ch), float(r["mean_a"]), float(r["mean_b"]), f"{100.0 * float(r['rel_change_mean']):+.1f} %",
                              float(r["ks_p"]), float(r["mw_p"]), dr])
             if not img and names:
-                ax = cmp.plot_overlaid_envelopes(ds_a, ds_b, names[0], labels=(pops[0], other))
-                ax.set_title(f"{names[0]}: {pops[0]} vs {other} ({label})", fontsize=9)
-                img = figs.save(ax, f"compare_{names[0]}")
+                img = _compare_figure(figs, ds_a, ds_b, str(names[0]), (pops[0], other), label, metric)
     text = (f"<p>Each population is compared with <code>{html.escape(pops[0])}</code> within each grid cell, on the per-run "
             f"<code>{html.escape(str(metric))}</code> (nominal runs left out): relative change of the mean, two-sided KS and "
             "Mann-Whitney p-values (read them with a multiple-comparison correction), and the ratio of mean fatigue damage "
@@ -645,6 +645,23 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
     table = _table(["cell", "population", "channel", f"mean {pops[0]}", "mean other", "change of mean", "KS p", "MW p",
                     "damage ratio"], rows)
     return {"title": "Populations compared", "html": text + table + img}
+
+
+def _compare_figure(figs: FigureWriter, ds_a: xr.Dataset, ds_b: xr.Dataset, ch: str, labels: tuple, cell: str, metric) -> str:
+    """The populations' figure of ``ch`` in one cell: the overlaid envelopes over time, or for
+    one sample per run (a python-template study) the empirical CDFs of the per-run value."""
+    from . import compare as cmp
+
+    if ds_a.sizes.get("time", 1) > 1:
+        title = f"{ch}: {labels[0]} vs {labels[1]} ({cell})"
+        return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title),
+                           png=lambda: cmp.plot_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title))
+    (ya, _), (yb, _) = rel.run_metric(ds_a, ch, metric), rel.run_metric(ds_b, ch, metric)
+    units = ds_a[ch].attrs.get("units", "")
+    xlabel = f"{ch} ({ya.attrs.get('metric', metric)})" + (f" [{units}]" if units else "")
+    title = f"{ch}: {labels[0]} vs {labels[1]} ({cell}), empirical CDFs"
+    return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_metric_distributions(ya.values, yb.values, labels, xlabel, title),
+                       png=lambda: cmp.plot_metric_distributions(ya.values, yb.values, labels, xlabel=xlabel, title=title))
 
 
 def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict | None = None) -> list[dict]:
