@@ -86,41 +86,4 @@ def slip_for_tractive_effort(force: float, weight: float, length: float, width: 
                         1e-12, 1.0, xtol=1e-14, rtol=1e-12))
 
 
-__all__ = ["tractive_effort", "tractive_effort_distributed", "slip_for_tractive_effort", "terzaghi_factors",
-           "bulldozing_coefficients"]
-
-
-# -- bulldozing -------------------------------------------------------------------------------------
-def terzaghi_factors(phi: float) -> tuple[float, float, float]:
-    """Terzaghi's bearing capacity factors (N_c, N_q, N_gamma) for a friction angle ``phi`` [rad].
-
-    N_q = exp(2 (3π/4 - φ/2) tan φ) / (2 cos²(π/4 + φ/2)) and N_c = (N_q - 1) cot φ (Terzaghi,
-    *Theoretical Soil Mechanics*, 1943, general shear); Terzaghi gave N_gamma only as a chart, so
-    Meyerhof's closed form N_gamma = (N_q - 1) tan(1.4 φ) (Meyerhof 1963) stands for it. φ = 28°:
-    31.6, 17.8, 13.7 (Terzaghi's chart: 31.6, 17.8, 13.7). For φ -> 0 the limits N_c = 3π/2 + 1, N_q = 1, N_gamma = 0.
-    """
-    if not 0.0 <= phi < 0.5 * math.pi / 1.4:
-        raise ValueError("terzaghi_factors needs 0 <= phi < 64 deg")
-    n_q = math.exp(2.0 * (0.75 * math.pi - 0.5 * phi) * math.tan(phi)) / (2.0 * math.cos(0.25 * math.pi + 0.5 * phi) ** 2)
-    n_c = (n_q - 1.0) / math.tan(phi) if phi > 1e-9 else 1.5 * math.pi + 1.0
-    n_g = (n_q - 1.0) * math.tan(1.4 * phi)
-    return n_c, n_q, n_g
-
-
-def bulldozing_coefficients(width: float, cohesion: float, phi: float, unit_weight: float) -> tuple[float, float]:
-    """(A, B) of the bulldozing resistance R_b = A z + B z² [N] at sinkage z [m] (Bekker).
-
-    Bekker's bulldozing resistance of the soil pushed ahead of a sinking running gear, the passive
-    earth pressure on its front: R_b = b (0.67 c z K_pc + 0.5 z² γ K_pγ) with
-    K_pc = (N_c - tan φ) cos² φ and K_pγ = (2 N_γ / tan φ + 1) cos² φ (Bekker, *Theory of Land
-    Locomotion*, 1956; Wong, *Theory of Ground Vehicles*, 4th ed., §2.7, rigid-wheel bulldozing;
-    N_c, N_γ from :func:`terzaghi_factors`). ``width`` b [m], ``cohesion`` c [Pa], ``phi`` [rad],
-    ``unit_weight`` γ [N/m³].
-    """
-    if not (width > 0 and cohesion >= 0 and phi > 0 and unit_weight >= 0):
-        raise ValueError("bulldozing_coefficients needs width > 0, cohesion >= 0, phi > 0, unit_weight >= 0")
-    n_c, _n_q, n_g = terzaghi_factors(phi)
-    cos2 = math.cos(phi) ** 2
-    k_pc = (n_c - math.tan(phi)) * cos2
-    k_pg = (2.0 * n_g / math.tan(phi) + 1.0) * cos2
-    return 0.67 * width * cohesion * k_pc, 0.5 * width * unit_weight * k_pg
+__all__ = ["tractive_effort", "tractive_effort_distributed", "slip_for_tractive_effort"]

@@ -57,7 +57,7 @@ import math
 import numba
 import numpy as np
 
-from ...terrain.soil.kernels import INFO_LIFT, INFO_Z0, NOUT, OUT_FX, OUT_FZ, OUT_P, PS_JX, patch_forces
+from ...terrain.soil.kernels import INFO_Z0, NOUT, OUT_FX, OUT_FZ, OUT_P, patch_forces
 
 # -- parameter vector layout ------------------------------------------------------------------
 P_G = 0  # gravity [m/s^2]
@@ -114,10 +114,7 @@ P_ARM_DESIGN = 65  # road-arm angle relative to the hull at design [rad]
 P_IDLER0 = 66  # idler-arm angle relative to the hull at assembly [rad]
 P_BREAK = 67  # bushing deflection beyond which the chain counts as broken [m]
 P_SPR_RROOT = 68  # root radius r_p - r_pin [m]: a seated pin rests on it at the pitch circle
-P_ENTRY = 69  # soil: 1 = rut-front entry zone (no base shear ahead of road wheel 1 above its rut bottom, bulldozing)
-P_BULL_C = 70  # bulldozing resistance, cohesion term: 0.67 b c K_pc [N/m] (times the rut depth z)
-P_BULL_G = 71  # bulldozing resistance, weight term: 0.5 b gamma K_pgamma [N/m^2] (times z^2)
-NP = 72
+NP = 69
 
 # -- rolling-element rows (``circ``) ---------------------------------------------------------
 C_BODY = 0
@@ -493,30 +490,6 @@ def _forces(prm, body, q, u, spin, circ, joint, gz, keys, rows, info, soilv, psh
     gn_tot = 0.0
     gt_tot = 0.0
     gs_tot = 0.0
-    # rut-front entry zone (soil): ahead of road wheel 1's axle and above the level of a shoe's
-    # ground face under that wheel (the established rut bottom), the entering chain pushes the
-    # soil ahead of it (bulldozing) and the soil flows with the face: no base shear there
-    entry = gmode == 2 and prm[P_ENTRY] > 0.0
-    x_w1 = cw[0, 0]
-    z_rb = cw[0, 1] - circ[0, C_R] - h_i - gd  # (no shoe under the wheel: a level shoe's face)
-    if entry:
-        # the rut bottom: height of the lowest ground face under road wheel 1's axle
-        zlow = 1e300
-        for s in range(ns):
-            b = SHOE0 + s
-            cs, ss = math.cos(q[b, 2]), math.sin(q[b, 2])
-            cxf = q[b, 0] + ss * gd
-            czf = q[b, 1] - cs * gd
-            if czf > cw[0, 1] or cs <= 0.0:
-                continue
-            lf = (x_w1 - cxf) / cs
-            if -ghalf <= lf <= ghalf:
-                zf = czf + ss * lf
-                if zf < zlow:
-                    zlow = zf
-        if zlow < 1e299:
-            z_rb = zlow
-    z_top = info[INFO_Z0] + info[INFO_LIFT]
     for s in range(ns):
         b = SHOE0 + s
         xs = q[b, 0]
@@ -627,17 +600,6 @@ def _forces(prm, body, q, u, spin, circ, joint, gz, keys, rows, info, soilv, psh
                 snorm[idx, 0] = -ss
                 snorm[idx, 1] = 0.0
                 snorm[idx, 2] = cs
-                if entry:
-                    # entry state in gtan (unused on soil): 0 free, 1 on the rut front, 2 on the rut bottom
-                    if pz > z_top:
-                        gtan[idx] = 0.0
-                    elif gtan[idx] == 0.0 and px > x_w1 and pz > z_rb:
-                        gtan[idx] = 1.0
-                    elif gtan[idx] == 1.0 and pz <= z_rb:
-                        gtan[idx] = 2.0
-                    if gtan[idx] == 1.0:
-                        svel[idx, 0] = 0.0  # the soil moves with the face: no horizontal slip
-                        pshear[idx, PS_JX] = 0.0  # j starts from zero where the point meets the rut bottom
                 continue
             # rigid ground profile z_g(x), linear between samples
             u_ = (px - gx0) / gdx
@@ -702,28 +664,6 @@ def _forces(prm, body, q, u, spin, circ, joint, gz, keys, rows, info, soilv, psh
             if s == sel:
                 diag[D_SFN] += fz
                 diag[D_SFT] += fx
-        if entry:
-            # bulldozing resistance of the soil wedge ahead of the rut (Bekker): R_b = A z + B z^2 at
-            # the rut depth z, against forward travel, shared by the pressing entry-zone points by p A
-            zr = info[INFO_Z0] - z_rb
-            vh = u[0, 0]
-            if zr > 0.0 and vh > 0.0:
-                rb = (prm[P_BULL_C] * zr + prm[P_BULL_G] * zr * zr) * vh / math.sqrt(vh * vh + vsw * vsw)
-                wsum = 0.0
-                for idx in range(ns * ngp):
-                    if gtan[idx] == 1.0:
-                        wsum += sout[idx, OUT_P] * sarea[idx]
-                if wsum > 0.0:
-                    for idx in range(ns * ngp):
-                        if gtan[idx] == 1.0 and sout[idx, OUT_P] > 0.0:
-                            fx = -rb * sout[idx, OUT_P] * sarea[idx] / wsum
-                            s = idx // ngp
-                            b = SHOE0 + s
-                            F[b, 0] += fx
-                            F[b, 2] -= (spos[idx, 2] - q[b, 1]) * fx
-                            gt_tot += fx
-                            if s == sel:
-                                diag[D_SFT] += fx
     diag[D_GN] = gn_tot
     diag[D_GS] = gs_tot
     diag[D_GT] = gt_tot

@@ -526,12 +526,6 @@ class PreparedRun:
         return result
 
 
-#: unit weight of the soil in the bulldozing resistance [N/m^3]: dry loose uniform sand, 14.5 kN/m^3
-#: (Das, *Principles of Geotechnical Engineering*, Table 3.2, typical dry unit weights); the soil
-#: presets carry no density
-SAND_UNIT_WEIGHT = 14.5e3
-
-
 def _soil_of(terrain):
     soil = getattr(terrain, "soil", None)
     return soil
@@ -594,12 +588,6 @@ def prepare_run(params: ParameterTree, sc: dict[str, Any], terrain) -> PreparedR
     if sc["selected_shoe"] >= asm.gear.n_shoes:
         raise SpecError(None, "scenario.selected_shoe", f"a shoe index < {asm.gear.n_shoes}", sc["selected_shoe"])
     asm.prm[K.P_SEL] = sc["selected_shoe"]
-    if gmode == 2:
-        from ...terrain.soil.traction import bulldozing_coefficients
-
-        asm.prm[K.P_ENTRY] = 1.0
-        asm.prm[K.P_BULL_C], asm.prm[K.P_BULL_G] = bulldozing_coefficients(
-            asm.gear.width, float(soil["c"]), float(soil["phi"]), SAND_UNIT_WEIGHT)
     run = PreparedRun(params, sc, terrain, asm, plan, gmode, gz, grid, soilv)
     run.info_omega = w["max"]
     return run
