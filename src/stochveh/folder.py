@@ -16,14 +16,34 @@ from typing import Any
 from .errors import SpecError, StoreError
 
 
+def _umask() -> int:
+    """The process's umask (Linux reports it in /proc; elsewhere it is read by setting it)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_umask()
+
+
 def atomic_write(path: Path, data: str | bytes, fsync: bool = True) -> None:
     """Write ``data`` to a unique temporary name next to ``path`` (fsynced unless ``fsync`` is
     false), then rename it into place: a reader sees the old file or the new one, never a part.
-    A failed write removes its temporary file. Text is written as given (no newline translation)."""
+    A failed write removes its temporary file. Text is written as given (no newline translation).
+    The file gets the permissions a plain ``open`` would give it (0666 less the umask; the
+    temporary file is private until then), so a study folder shared by a team stays readable."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
+        os.fchmod(fd, _FILE_MODE)
         with os.fdopen(fd, "wb" if isinstance(data, bytes) else "w",
                        **({} if isinstance(data, bytes) else {"encoding": "utf-8", "newline": ""})) as fh:
             fh.write(data)
