@@ -28,13 +28,39 @@ def _numba_cache_dir() -> None:
         st = p.stat()
         h.update(f"{p.relative_to(root)}:{st.st_size}:{st.st_mtime_ns};".encode())
     base = Path(_os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "stochveh"
-    _os.environ["NUMBA_CACHE_DIR"] = str(base / f"numba-{h.hexdigest()[:16]}")
+    here = base / f"numba-{h.hexdigest()[:16]}"
+    if not here.exists():
+        _prune_numba_caches(base)
+    _os.environ["NUMBA_CACHE_DIR"] = str(here)
     import sys
 
     if "numba" in sys.modules:  # imported before us (a test file, a notebook): numba read its config
         from numba.core import config  # at import, so make it read NUMBA_CACHE_DIR again
 
         config.reload_config()
+
+
+def _prune_numba_caches(base, keep: int = 4, max_age_days: float = 14.0) -> list:
+    """Remove the kernel caches of earlier sources: every ``numba-*`` folder in ``base`` that was
+    last written more than ``max_age_days`` ago, except the ``keep`` most recent. Each source
+    change starts a new folder (above), so without this a developer's cache grows by a few MB per
+    edit. Runs only when a new folder is about to be made; a folder another process still uses
+    was written recently and is kept. Returns the folders removed."""
+    import shutil
+    import time
+
+    try:
+        olds = [(p.stat().st_mtime, p) for p in base.glob("numba-*") if p.is_dir()]
+    except OSError:
+        return []
+    olds.sort(reverse=True)
+    cutoff = time.time() - max_age_days * 86400.0
+    gone = []
+    for mtime, p in olds[keep:]:
+        if mtime < cutoff:
+            shutil.rmtree(p, ignore_errors=True)
+            gone.append(p)
+    return gone
 
 
 _numba_cache_dir()
