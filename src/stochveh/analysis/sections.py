@@ -647,7 +647,11 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
     return {"title": "Populations compared", "html": text + table + img}
 
 
-def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict | None = None) -> list[dict]:
+SECTIONS = ("fatigue", "sensitivity", "reliability", "compare")
+
+
+def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict | None = None,
+                    only: tuple[str, ...] | None = None) -> list[dict]:
     """Fatigue, sensitivity and reliability sections: ``[{"title": str, "html": str}, ...]``.
 
     Figures are written as PNG into ``out_dir`` (or through the given :class:`FigureWriter`,
@@ -655,7 +659,8 @@ def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict |
     ``config["html_dir"]`` (default: the parent of ``out_dir``, as for ``report/figures`` under
     ``report/index.html``). ``config`` is the study's ``[analysis]`` table (module docstring);
     unknown keys raise :class:`SpecError`. Per-channel results (fatigue passes) are computed
-    once and shared by the sections.
+    once and shared by the sections. ``only`` (names from :data:`SECTIONS`) computes just those
+    (the report computes them in two processes); each section dict carries its ``"key"``.
     """
     cfg = _check_keys(config or {}, _TOP, "")
     own = not isinstance(out_dir, FigureWriter)
@@ -663,10 +668,13 @@ def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict |
     cache: dict = {}
     out = []
     try:
-        for fn in (fatigue_section, sensitivity_section, reliability_section, populations_section):
+        fns = dict(zip(SECTIONS, (fatigue_section, sensitivity_section, reliability_section, populations_section)))
+        for key, fn in fns.items():
+            if only is not None and key not in only:
+                continue
             sec = fn(ds, figs, cfg, cache)
             if sec is not None:
-                out.append(sec)
+                out.append({**sec, "key": key})
     finally:
         if own:
             figs.close()

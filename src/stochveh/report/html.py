@@ -194,6 +194,13 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         parts.append(f"<h2>Damaged results ({damaged.size})</h2><p>These runs are not done: their stored results fail "
                      "their checksum and are excluded below; <code>stochveh resume</code> runs them again.</p>"
                      + _table(["run", "reason"], [[int(i), ds["error"].values[i]] for i in damaged], "fail"))
+    try:
+        from ..vehicles.base import get_template
+
+        tpl = get_template(manifest["template"])
+    except Exception:  # noqa: BLE001 - a template that cannot be loaded here only loses its own section
+        tpl = None
+    analysis = _Analysis.start(ds, manifest, tpl, figs, writer) if counts["done"] else None
     # channels ---------------------------------------------------------------------------------
     parts.append("<h2>Channels</h2>")
     groups = run_groups(ds)
@@ -227,12 +234,6 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
                     "group is included).</p>" if multi else "")
             parts.append(note + _table((["group"] if multi else []) + ["per-run scalar", "runs", "min", "mean", "max", "std"], rows))
     # template-specific sections (e.g. the tracked vehicle's thesis Chapter 7 figures) ----------
-    try:
-        from ..vehicles.base import get_template
-
-        tpl = get_template(manifest["template"])
-    except Exception:  # noqa: BLE001 - a template that cannot be loaded here only loses its own section
-        tpl = None
     if tpl is not None and hasattr(tpl, "report_sections") and counts["done"]:
         try:
             for sec in tpl.report_sections(study_dir, figs):
@@ -240,24 +241,20 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         except Exception as exc:
             parts.append(f"<h2>{html.escape(manifest['template'])}</h2><p class='err'>template section failed: "
                          f"{html.escape(type(exc).__name__)}: {html.escape(str(exc))}</p>")
-    # analysis sections (fatigue, sensitivity, reliability) --------------------------------------
-    try:
-        from ..analysis.sections import report_sections
-    except ModuleNotFoundError:
-        report_sections = None
-    if report_sections is not None and counts["done"]:
+    # analysis sections (fatigue, sensitivity, reliability, compare) ----------------------------
+    # (interactive figures: fatigue and reliability are computed in a forked process meanwhile)
+    if analysis is not None:
         try:
-            cfg = dict(manifest.get("analysis") or {})
-            if "channels" not in cfg and tpl is not None:  # the template's default analysis channels
-                picked = [c for c in (getattr(tpl, "analysis_channels", lambda _p: None)(None) or []) if c in ds]
-                if picked:
-                    cfg["channels"] = picked
-            cfg["html_dir"] = str(figs.parent)
-            for sec in report_sections(ds, writer, cfg):
+            secs = list(analysis.mine())
+            secs += analysis.theirs()
+            order = {k: i for i, k in enumerate(analysis.keys)}
+            for sec in sorted(secs, key=lambda s: order.get(s.get("key"), 99)):
                 parts.append(f"<h2>{html.escape(sec['title'])}</h2>{sec['html']}")
         except Exception as exc:  # the report still shows everything else, and says what failed
             parts.append(f"<h2>Analysis</h2><p class='err'>analysis failed: {html.escape(type(exc).__name__)}: "
                          f"{html.escape(str(exc))}</p><pre>{html.escape(traceback.format_exc(limit=3))}</pre>")
+        finally:
+            analysis.close()
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(manifest['name'])} — stochveh report</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
 table{{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}}td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}
@@ -267,3 +264,83 @@ div.tbl{{overflow-x:auto}}</style></head><body>
 {''.join(parts)}
 </body></html>"""
     return page
+
+
+_FORKED: dict = {}
+
+
+class _Analysis:
+    """The report's analysis sections (:func:`stochveh.analysis.sections.report_sections`). With
+    interactive figures and more than one core, fatigue and reliability are computed in a forked
+    process (it inherits the loaded Dataset; nothing is copied) while this process builds the
+    channel figures, sensitivity and the comparison; each side writes its own figure files. With
+    PNG figures the figure workers already use the cores, so everything runs here."""
+
+    def __init__(self, ds, cfg, writer, split):
+        from ..analysis.sections import SECTIONS
+
+        self.ds, self.cfg, self.writer = ds, cfg, writer
+        self.keys = SECTIONS
+        self.pool = self.future = None
+        self.here = SECTIONS
+        if split:
+            try:
+                import multiprocessing as mp
+                from concurrent.futures import ProcessPoolExecutor
+
+                _FORKED["ds"] = ds
+                self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
+                self.future = self.pool.submit(_forked_sections, cfg, str(writer.out_dir), str(writer.html_dir),
+                                               writer.mode, ("fatigue", "reliability"))
+                self.here = ("sensitivity", "compare")
+            except (OSError, ValueError, ImportError):
+                self.pool = self.future = None
+            finally:
+                _FORKED.clear()
+
+    @classmethod
+    def start(cls, ds, manifest, tpl, figs, writer):
+        try:
+            from ..analysis.sections import report_sections  # noqa: F401
+        except ModuleNotFoundError:
+            return None
+        cfg = dict(manifest.get("analysis") or {})
+        if "channels" not in cfg and tpl is not None:  # the template's default analysis channels
+            picked = [c for c in (getattr(tpl, "analysis_channels", lambda _p: None)(None) or []) if c in ds]
+            if picked:
+                cfg["channels"] = picked
+        cfg["html_dir"] = str(figs.parent)
+        split = writer.mode == "interactive" and writer.jobs > 1
+        return cls(ds, cfg, writer, split)
+
+    def mine(self) -> list[dict]:
+        from ..analysis.sections import report_sections
+
+        return report_sections(self.ds, self.writer, self.cfg, only=self.here)
+
+    def theirs(self) -> list[dict]:
+        if self.future is None:
+            return []
+        secs, written, specs = self.future.result()
+        self.writer.written.extend(Path(p) for p in written)
+        self.writer.specs.extend(specs)
+        return secs
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+            self.pool = None
+
+
+def _forked_sections(cfg, out_dir, html_dir, mode, only):
+    from ..analysis.reliability import cached_analysis
+    from ..analysis.sections import FigureWriter, report_sections
+
+    ds = _FORKED["ds"]
+    writer = FigureWriter(Path(out_dir), Path(html_dir), jobs=1, mode=mode)
+    try:
+        with cached_analysis(ds):
+            secs = report_sections(ds, writer, cfg, only=only)
+    finally:
+        writer.close()
+    return secs, [str(p) for p in writer.written], list(writer.specs)
