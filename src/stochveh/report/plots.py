@@ -261,15 +261,20 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
                      "y": fs.arr(ys), "name": g or "std", "legend": "legend2", "line": {"color": c, "width": 1.1},
                      "hovertemplate": "std %{y:.4g}<extra>" + (g or "") + "</extra>"})
     k = len(refs) - 1
-    layout[fs.axis_name("x", k)]["title"] = {"text": "time [s]"}
+    layout[fs.axis_name("x", k)]["title"] = {"text": "time [s]", "font": {"size": 10}}
     layout[fs.axis_name("y", k)]["title"] = {"text": "std of " + ylab, "font": {"size": 10}}
     notes.append(fs.panel_title("standard deviation over the ensemble" + (", one line per group" if len(groups) > 1 else ""),
                                 *refs[-1], layout))
-    lower = layout[fs.axis_name("y", k)]["domain"]
     layout["annotations"] = notes
-    layout["legend"] = {"orientation": "h", "x": 0.0, "xanchor": "left", "y": 1.0 + 0.2 / (nrow + 1), "yanchor": "bottom",
-                        "font": {"size": 10}}
-    layout["legend2"] = {"x": 1.0, "xanchor": "right", "y": lower[1], "yanchor": "top", "font": {"size": 9},
-                         "bgcolor": "rgba(255,255,255,0.7)"}
+    height = int(190 + 190 * (nrow + 1) + 16 * len(groups))
+    # title, then the legend of the elements on the line below it, both above the panels; the
+    # groups' legend under the standard-deviation panel
+    layout["legend"] = {"orientation": "h", "x": 0.0, "xanchor": "left", "yref": "container", "y": 1.0 - 34.0 / height,
+                        "yanchor": "top", "font": {"size": 10}}
+    layout["legend2"] = {"orientation": "h", "x": 0.0, "xanchor": "left", "yref": "container", "y": 0.0, "yanchor": "bottom",
+                         "font": {"size": 9}}
+    layout["margin"] = {"l": 70, "r": 20, "t": 90, "b": 60 + 16 * len(groups)}
     title = f"{channel}: runs, envelope, mean and {', '.join(f'p{q:g}' for q in percentiles)} percentiles"
-    return fs.figure(data, layout, title=title, height=int(150 + 190 * (nrow + 1)))
+    spec = fs.figure(data, layout, title=title, height=height)
+    spec["layout"]["title"].update({"yref": "container", "y": 1.0 - 8.0 / height, "yanchor": "top"})
+    return spec
