@@ -126,13 +126,50 @@ def minmax_band(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, buckets: int = 60
     return tb, np.minimum.reduceat(lo, edges[:-1]), np.maximum.reduceat(hi, edges[:-1])
 
 
-def legend_below(rows: int = 1, **kw) -> tuple[dict, int]:
-    """A horizontal legend at the bottom of the figure, under the x axis title (placed in the
-    container, so plotly.js reserves its height below the axis instead of drawing it over the
-    axis title or the figure title), and the extra figure height in pixels for ``rows`` rows."""
+def common_keys(labels) -> tuple[str, list[str]]:
+    """Labels ``"k1 = v1, k2 = v2"`` (a study's groups) that all name the same keys, split into
+    the keys (``"k1, k2"``, for a legend or axis title) and the values of each (``"v1, v2"``),
+    so that a legend entry or tick label is short. Other labels come back as they are, with
+    ``""`` for the keys."""
+    labels = [str(x) for x in labels]
+    keys, values = None, []
+    for text in labels:
+        parts = [p.split(" = ", 1) for p in text.split(", ")]
+        if not all(len(p) == 2 and p[0] and " = " not in p[1] for p in parts):
+            return "", labels
+        k = [p[0] for p in parts]
+        if keys is not None and k != keys:
+            return "", labels
+        keys = k
+        values.append(", ".join(p[1] for p in parts))
+    return (", ".join(keys), values) if keys else ("", labels)
+
+
+def legend_below(labels, *, title: str = "", width: float = 800.0, font: int = 10, **kw) -> tuple[dict, int]:
+    """A horizontal legend of the entries ``labels`` (with ``title`` on a line above them) at
+    the bottom of the figure, under the x axis title, and its height in pixels: add that to
+    the figure's height and to its bottom margin (the legend sits in the container's bottom
+    margin, so it is drawn neither over the axis ticks and title nor over the figure title).
+    The rows are estimated as plotly.js wraps entries on a figure ``width`` pixels wide (about
+    0.55 ``font`` per character plus the symbol; the default leaves room for a narrower window
+    than the report's page); ``entrywidth`` as a fraction in ``kw`` gives fixed columns."""
+    labels = [str(x) for x in labels]
+    if kw.get("entrywidthmode") == "fraction" and kw.get("entrywidth"):
+        per_row = max(1, int(1.0 / (float(kw["entrywidth"]) + 48.0 / width)))  # the symbol comes on top of the fraction
+        rows = -(-len(labels) // per_row)
+    else:
+        rows, used = 1, 0.0
+        for text in labels:
+            w = 48.0 + 0.55 * font * len(text)
+            if used and used + w > width:
+                rows, used = rows + 1, 0.0
+            used += w
     leg = {"orientation": "h", "x": 0.0, "xanchor": "left", "yref": "container", "y": 0.0, "yanchor": "bottom",
-           "font": {"size": 10}, **kw}
-    return leg, 10 + 21 * max(1, int(rows))
+           "font": {"size": font}, **kw}
+    if title:
+        leg["title"] = {"text": title, "side": "top"}
+        rows += 1
+    return leg, 8 + int(round(1.9 * font + 1)) * max(1, rows)
 
 
 def label(name: str, unit: str = "") -> str:

@@ -65,8 +65,12 @@ def test_cycle_spectra_spec_shows_each_groups_mean_cycles_and_largest_range(ds):
     assert lay["xaxis"]["title"]["text"] == "stress range S [Pa]" and lay["yaxis"]["type"] == "log"
     assert lay["yaxis"]["title"]["text"] == "cycles per run with range ≥ S"
     assert lay["legend"]["yref"] == "container" and lay["legend"]["y"] == 0.0  # below the axes, not over a title
+    assert lay["margin"]["b"] >= 55 + 2 * 20  # room for the axis, the legend title and one row of 4 short entries
     traces = spec["data"]
-    assert [tr["name"] for tr in traces] == [f"{g} ({PER - 1} runs)" for g, _ in parts]
+    # the grouping columns once, in the legend title; each entry their values and its run count
+    assert lay["legend"]["title"]["text"] == "population, road"
+    assert [tr["name"] for tr in traces] == [f"{p}, {r} ({PER - 1} runs)" for p in POPS for r in ROADS]
+    assert [g for g, _ in parts] == [f"population = {p}, road = {r}" for p in POPS for r in ROADS]
     edges = np.asarray(res["range_mean"].attrs["range_edges"])
     for tr, (g, sub) in zip(traces, parts):
         x, y = fs.decode(tr["x"]), fs.decode(tr["y"])
@@ -79,8 +83,10 @@ def test_cycle_spectra_spec_shows_each_groups_mean_cycles_and_largest_range(ds):
         assert edges[min(last, edges.size - 2)] <= rmax * (1 + 1e-6) and (last == edges.size - 1 or rmax < edges[last + 1])
         assert np.all(np.diff(y[np.isfinite(y)]) <= 1e-9)  # cumulative: never increasing
     # the larger road class has more damage-relevant range: its spectrum reaches further
-    reach = {g: fs.decode(tr["x"])[np.isfinite(fs.decode(tr["y"]))].max() for tr, (g, _) in zip(traces, parts)}
-    assert reach["population = original, road = E"] > reach["population = original, road = C"]
+    reach = {tr["name"]: fs.decode(tr["x"])[np.isfinite(fs.decode(tr["y"]))].max() for tr in traces}
+    assert reach[f"original, E ({PER - 1} runs)"] > reach[f"original, C ({PER - 1} runs)"]
+    png = fat.plot_cycle_spectra(ds, res, parts)  # the PNG draws the same steps
+    np.testing.assert_allclose(png.get_lines()[0].get_ydata(), fs.decode(traces[0]["y"]), rtol=1e-6)
 
 
 def test_damage_by_group_spec_has_every_run_of_every_group(ds):
@@ -91,8 +97,9 @@ def test_damage_by_group_spec_has_every_run_of_every_group(ds):
     lay = spec["layout"]
     assert lay["xaxis"]["title"]["text"] == "Miner damage per run [-]" and lay["title"]["text"] == "Damage per run by group: force"
     assert lay["yaxis"]["autorange"] == "reversed"  # the first group on top, as in the PNG
+    assert lay["yaxis"]["title"]["text"] == "population, road"
     boxes = spec["data"]
-    assert [b["name"] for b in boxes] == [f"{g} ({PER - 1} runs)" for g, _ in parts]
+    assert [b["name"] for b in boxes] == [f"{p}, {r} ({PER - 1} runs)" for p in POPS for r in ROADS]
     assert sum(fs.decode(b["x"]).size for b in boxes) == res.attrs["n_used"] == len(parts) * (PER - 1)
     for b, (_, sub) in zip(boxes, parts):
         np.testing.assert_allclose(fs.decode(b["x"]), sub["damage"].values, rtol=1e-6)
@@ -119,6 +126,17 @@ def test_overlaid_envelopes_spec_names_percentiles_and_leaves_out_the_nominal_ru
     # the PNG counterpart counts the same runs
     ax = cmp.plot_overlaid_envelopes(a, b, "force", ("original", "degraded"), title="t")
     assert f"original min-max ({PER - 1} runs)" in [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def test_common_keys_and_legend_rows():
+    assert fs.common_keys(["a = 1, b = x", "a = 2, b = y"]) == ("a, b", ["1, x", "2, y"])
+    assert fs.common_keys(["a = 1", "b = 2"]) == ("", ["a = 1", "b = 2"])  # different keys: as given
+    assert fs.common_keys(["all runs"]) == ("", ["all runs"])
+    assert fs.common_keys(["a = 1, 2"]) == ("", ["a = 1, 2"])  # a value with a comma: as given
+    leg, h1 = fs.legend_below(["x" * 10] * 3, width=800)
+    _, h3 = fs.legend_below(["x" * 100] * 3, width=800)  # one 598 px entry per row
+    _, ht = fs.legend_below(["x" * 10] * 3, title="keys", width=800)
+    assert leg["yref"] == "container" and h3 - h1 == 2 * (ht - h1) > 0
 
 
 def test_metric_cdf_spec_steps_to_one_over_each_sample(ds):

@@ -203,10 +203,11 @@ def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
         data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": f"{lab} mean", "line": {"color": c, "width": 1.4},
                      "hovertemplate": "mean %{y:.4g}<extra>" + str(lab) + "</extra>"})
     units = ds_a[channel].attrs.get("units", "")
-    legend, extra = fs.legend_below(2, entrywidth=1.0 / 3.0, entrywidthmode="fraction")
+    legend, extra = fs.legend_below([tr["name"] for tr in data if tr.get("showlegend", True)], entrywidth=0.28,
+                                    entrywidthmode="fraction")
     layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": True, "zeroline": False},
               "yaxis": {"title": {"text": fs.label(channel, units)}, "showgrid": True, "zeroline": False},
-              "legend": legend}
+              "legend": legend, "margin": {"l": 70, "r": 20, "t": 50, "b": 55 + extra}}
     return fs.figure(data, layout, title=title or f"{channel}: {labels[0]} vs {labels[1]}", height=400 + extra)
 
 

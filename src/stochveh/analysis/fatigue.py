@@ -535,14 +535,24 @@ def _spectrum(sub: xr.Dataset, edges: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def _spectrum_parts(result: xr.Dataset, per_group):
-    """``[(legend label, x, y)]`` of the groups with runs, and the range-bin edges."""
+    """``[(group label, runs, x, y)]`` of the groups with runs (:func:`_spectrum`)."""
     edges = np.asarray(result["range_mean"].attrs["range_edges"])
     out = []
     for label, sub in per_group or [("", result)]:
         n = int(np.asarray(sub["run"].values).size)
         if n:
-            out.append((f"{label or 'all runs'} ({n} runs)", *_spectrum(sub, edges)))
+            out.append((label, n, *_spectrum(sub, edges)))
     return out
+
+
+def _group_names(labels, counts) -> tuple[str, list[str]]:
+    """Legend / tick text of groups with their run counts: ``(keys, ["values (n runs)", ...])``
+    when every label names the same keys (:func:`stochveh.figspec.common_keys`), so the keys are
+    said once in the legend or axis title; else the full labels and ``""``."""
+    from ..figspec import common_keys
+
+    keys, short = common_keys([lab or "all runs" for lab in labels])
+    return keys, [f"{s} ({n} runs)" for s, n in zip(short, counts)]
 
 
 def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=None):
@@ -550,8 +560,8 @@ def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=No
     one step line per population x grid cell (``per_group``: ``[(label, result subset)]``;
     the whole ``result`` when None). Each group's spectrum is the mean over its own runs."""
     fig, ax = new_axes(ax, (7.0, 4.2), left=0.85)
-    for k, (label, x, y) in enumerate(_spectrum_parts(result, per_group)):
-        ax.step(x, y, where="post", color=f"C{k % 10}", lw=1.2, label=label)
+    for k, (label, n, x, y) in enumerate(_spectrum_parts(result, per_group)):
+        ax.step(x, y, where="post", color=f"C{k % 10}", lw=1.2, label=f"{label or 'all runs'} ({n} runs)")
     ax.set_yscale("log")
     ax.set_xlabel("stress range S [Pa]")
     ax.set_ylabel("cycles per run with range ≥ S")
@@ -563,32 +573,33 @@ def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=No
 
 def spec_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None) -> dict:
     """:func:`plot_cycle_spectra` as an interactive plotly.js spec (:mod:`stochveh.figspec`): the
-    same step line per group on a log axis, the legend (below the axes, one entry per group
-    with its run count) hides a group on a click; hovering gives S and the cycles per run."""
+    same step line per group on a log axis; the legend below the axes (the grouping columns
+    in its title, each entry their values and the group's run count) hides a group on a click;
+    hovering gives S and the cycles per run."""
     from .. import figspec as fs
 
     parts = _spectrum_parts(result, per_group)
-    data = [{"type": "scatter", "mode": "lines", "x": fs.arr(x), "y": fs.arr(y), "name": label,
+    keys, names = _group_names([p[0] for p in parts], [p[1] for p in parts])
+    data = [{"type": "scatter", "mode": "lines", "x": fs.arr(x), "y": fs.arr(y), "name": name,
              "line": {"color": fs.color(k), "width": 1.4, "shape": "hv"},
-             "hovertemplate": "S ≥ %{x:.4g} Pa: %{y:.4g} cycles per run<extra>" + label + "</extra>"}
-            for k, (label, x, y) in enumerate(parts)]
-    rows = -(-len(parts) // 2) if max((len(p[0]) for p in parts), default=0) < 60 else len(parts)
-    legend, extra = fs.legend_below(rows)
+             "hovertemplate": "S ≥ %{x:.4g} Pa: %{y:.4g} cycles per run<extra>" + name + "</extra>"}
+            for k, (name, (_, _, x, y)) in enumerate(zip(names, parts))]
+    legend, extra = fs.legend_below(names, title=keys)
     layout = {"xaxis": {"title": {"text": "stress range S [Pa]"}, "showgrid": True, "zeroline": False},
               "yaxis": {"title": {"text": "cycles per run with range ≥ S"}, "type": "log", "showgrid": True,
                         "exponentformat": "power"},
-              "legend": legend}
-    return fs.figure(data, layout, title=f"Rainflow spectrum: {result.attrs.get('channel', '')}", height=380 + extra)
+              "legend": legend, "margin": {"l": 70, "r": 20, "t": 50, "b": 55 + extra}}
+    return fs.figure(data, layout, title=f"Rainflow spectrum: {result.attrs.get('channel', '')}", height=400 + extra)
 
 
 def _damage_parts(per_group):
-    """``[(label with run count, finite damages, their runs)]`` per group, and whether the
-    damages span more than a decade (then a log axis)."""
+    """``[(group label, finite damages, their runs)]`` per group, and whether the damages span
+    more than a decade (then a log axis)."""
     out = []
     for label, sub in per_group:
         d = np.asarray(sub["damage"].values, dtype=float)
         ok = np.isfinite(d)
-        out.append((f"{label or 'all runs'} ({int(ok.sum())} runs)", d[ok], np.asarray(sub["run"].values)[ok]))
+        out.append((label, d[ok], np.asarray(sub["run"].values)[ok]))
     pos = np.concatenate([d[d > 0] for _, d, _ in out]) if out else np.zeros(0)
     return out, bool(pos.size >= 2 and pos.max() / pos.min() > 10.0)
 
@@ -600,7 +611,7 @@ def plot_damage_by_group(per_group, ax=None, channel: str = ""):
 
     parts, log = _damage_parts(per_group)
     n = max(1, len(parts))
-    labels = [p[0] for p in parts]
+    labels = [f"{label or 'all runs'} ({d.size} runs)" for label, d, _ in parts]
     fig, ax = new_axes(ax, (7.5, 1.4 + 0.42 * n), left=label_margin(labels, 7), bottom=0.55, top=0.4)
     if parts:
         ax.boxplot([p[1] for p in parts], orientation="horizontal", tick_labels=labels, widths=0.6, showfliers=False)
@@ -620,21 +631,23 @@ def spec_damage_by_group(per_group, channel: str = "") -> dict:
     """:func:`plot_damage_by_group` as an interactive plotly.js spec (:mod:`stochveh.figspec`): a
     horizontal box per group (quartiles, median; whiskers to the furthest run within 1.5 IQR)
     with every run as a dot (hovering a dot names its run), first group on top, log axis when
-    the damage spans more than a decade."""
+    the damage spans more than a decade. The grouping columns are the y axis title, each tick
+    their values and the group's run count."""
     from .. import figspec as fs
 
     parts, log = _damage_parts(per_group)
-    data = [{"type": "box", "orientation": "h", "x": fs.arr(d), "name": label, "showlegend": False,
+    keys, names = _group_names([p[0] for p in parts], [p[1].size for p in parts])
+    data = [{"type": "box", "orientation": "h", "x": fs.arr(d), "name": name, "showlegend": False,
              "boxpoints": "all", "jitter": 0.5, "pointpos": 0.0, "marker": {"color": fs.COLORS[0], "size": 4, "opacity": 0.6},
              "line": {"color": "#333333", "width": 1.0}, "fillcolor": "rgba(255,255,255,0)",
              "text": [f"run {int(r)}" for r in runs]}
-            for label, d, runs in parts]
+            for name, (_, d, runs) in zip(names, parts)]
     layout = {"xaxis": {"title": {"text": "Miner damage per run [-]"}, "type": "log" if log else "linear", "showgrid": True,
                         "zeroline": False, "exponentformat": "power"},
-              "yaxis": {"title": {"text": "group (population x grid cell)", "font": {"size": 10}}, "autorange": "reversed",
+              "yaxis": {"title": {"text": keys or "group", "font": {"size": 10}, "standoff": 12}, "autorange": "reversed",
                         "automargin": True, "tickfont": {"size": 10}, "type": "category"},
               "showlegend": False}
-    return fs.figure(data, layout, title=f"Damage per run by group: {channel}", height=130 + 42 * max(1, len(parts)))
+    return fs.figure(data, layout, title=f"Damage per run by group: {channel}", height=130 + 36 * max(1, len(parts)))
 
 
 def plot_range_mean(result: xr.Dataset, ax=None):
