@@ -15,7 +15,7 @@ from stochveh import figspec as fs
 from stochveh.analysis import compare as cmp
 from stochveh.analysis import fatigue as fat
 
-POPS, ROADS, PER = ("original", "degraded"), ("C", "E"), 6  # 4 groups of 6 runs, the first of each nominal
+POPS, ROADS, PER = ("original", "degraded"), ("C", "E"), 7  # 4 groups of 7 runs, the first of each nominal
 
 
 @pytest.fixture(scope="module")
@@ -165,3 +165,20 @@ def test_report_sections_write_these_specs_and_no_png_in_interactive_mode(ds, tm
         assert fs.problems(json.loads(m.group(2))) == []
     spec = json.loads(re.match(r".*?,(.*)\);\s*$", (tmp_path / "figures" / "compare_force.js").read_text(), re.S).group(1))
     assert spec["layout"]["title"]["text"] == "force: original vs degraded (road = C)"
+
+
+def test_one_value_per_run_compares_populations_by_their_cdfs(ds, tmp_path):
+    from stochveh.analysis.sections import FigureWriter, populations_section
+
+    one = ds.isel(time=[-1])  # like a python-template study: the function's value per run
+    figs = FigureWriter(tmp_path / "figures", tmp_path, mode="interactive")
+    populations_section(one, figs, {}, {})
+    figs.close()
+    text = (tmp_path / "figures" / "compare_force.js").read_text()
+    spec = json.loads(re.match(r".*?,(.*)\);\s*$", text, re.S).group(1))
+    _validate(spec)
+    assert spec["layout"]["xaxis"]["title"]["text"] == "force (last) [N]"
+    a = spec["data"][0]
+    assert a["name"] == f"original (n = {PER - 1})"  # road C cell, the nominal run left out
+    cell = one.isel(run=np.flatnonzero((one["population"].values == "original") & (one["road"].values == "C")))
+    np.testing.assert_allclose(fs.decode(a["x"])[1:], np.sort(cell["force"].values[1:, 0]))
