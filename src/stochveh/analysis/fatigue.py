@@ -558,16 +558,19 @@ def _group_names(labels, counts) -> tuple[str, list[str]]:
 def plot_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None, ax=None):
     """Cumulative cycle spectrum per group: cycles per run with stress range >= S (log scale),
     one step line per population x grid cell (``per_group``: ``[(label, result subset)]``;
-    the whole ``result`` when None). Each group's spectrum is the mean over its own runs."""
+    the whole ``result`` when None). Each group's spectrum is the mean over its own runs. The
+    grouping columns are the legend's title, each entry their values and the run count."""
     fig, ax = new_axes(ax, (7.0, 4.2), left=0.85)
-    for k, (label, n, x, y) in enumerate(_spectrum_parts(result, per_group)):
-        ax.step(x, y, where="post", color=f"C{k % 10}", lw=1.2, label=f"{label or 'all runs'} ({n} runs)")
+    parts = _spectrum_parts(result, per_group)
+    keys, names = _group_names([p[0] for p in parts], [p[1] for p in parts])
+    for k, (name, (_, _, x, y)) in enumerate(zip(names, parts)):
+        ax.step(x, y, where="post", color=f"C{k % 10}", lw=1.2, label=name)
     ax.set_yscale("log")
     ax.set_xlabel("stress range S [Pa]")
     ax.set_ylabel("cycles per run with range ≥ S")
     ax.set_title(f"Rainflow spectrum: {result.attrs.get('channel', '')}", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=6.5, loc="upper right")
+    ax.legend(fontsize=7, loc="upper right", title=keys or None, title_fontsize=7)
     return ax
 
 
@@ -606,13 +609,14 @@ def _damage_parts(per_group):
 
 def plot_damage_by_group(per_group, ax=None, channel: str = ""):
     """Miner damage per run for each group: a box (quartiles, median) with every run as a dot,
-    log scale when the damage spans more than a decade; the run count in each label."""
+    log scale when the damage spans more than a decade; the run count in each label (the
+    grouping columns once, as the y label, each tick their values)."""
     from .reliability import label_margin
 
     parts, log = _damage_parts(per_group)
     n = max(1, len(parts))
-    labels = [f"{label or 'all runs'} ({d.size} runs)" for label, d, _ in parts]
-    fig, ax = new_axes(ax, (7.5, 1.4 + 0.42 * n), left=label_margin(labels, 7), bottom=0.55, top=0.4)
+    keys, labels = _group_names([p[0] for p in parts], [p[1].size for p in parts])
+    fig, ax = new_axes(ax, (7.5, 1.4 + 0.42 * n), left=label_margin(labels, 7) + (0.25 if keys else 0.0), bottom=0.55, top=0.4)
     if parts:
         ax.boxplot([p[1] for p in parts], orientation="horizontal", tick_labels=labels, widths=0.6, showfliers=False)
         for k, (_, d, _) in enumerate(parts):
@@ -621,6 +625,8 @@ def plot_damage_by_group(per_group, ax=None, channel: str = ""):
             ax.set_xscale("log")
     ax.invert_yaxis()
     ax.tick_params(axis="y", labelsize=7)
+    if keys:
+        ax.set_ylabel(keys, fontsize=8)
     ax.set_xlabel("Miner damage per run [-]")
     ax.set_title(f"Damage per run by group: {channel}", fontsize=10)
     ax.grid(True, axis="x", which="both", alpha=0.3)
