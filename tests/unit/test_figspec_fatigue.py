@@ -106,6 +106,8 @@ def test_damage_by_group_spec_has_every_run_of_every_group(ds):
         assert b["text"] == [f"run {int(r)}" for r in sub["run"].values] and b["boxpoints"] == "all"
     d = res["damage"].values
     assert (lay["xaxis"]["type"] == "log") == (d.max() / d.min() > 10.0)  # the roads differ by a factor 4 in load
+    tiny = [(g, sub.assign(damage=sub["damage"] * 1e-40)) for g, sub in parts]  # below float32's range: kept
+    np.testing.assert_allclose(fs.decode(fat.spec_damage_by_group(tiny)["data"][0]["x"]), tiny[0][1]["damage"].values, rtol=1e-12)
 
 
 def test_overlaid_envelopes_spec_names_percentiles_and_leaves_out_the_nominal_run(ds):

@@ -643,7 +643,8 @@ def spec_damage_by_group(per_group, channel: str = "") -> dict:
 
     parts, log = _damage_parts(per_group)
     keys, names = _group_names([p[0] for p in parts], [p[1].size for p in parts])
-    data = [{"type": "box", "orientation": "h", "x": fs.arr(d), "name": name, "showlegend": False,
+    # float64: a damage per run can lie below float32's range (1e-38) with a high S-N curve
+    data = [{"type": "box", "orientation": "h", "x": fs.arr(d, "f8"), "name": name, "showlegend": False,
              "boxpoints": "all", "jitter": 0.5, "pointpos": 0.0, "marker": {"color": fs.COLORS[0], "size": 4, "opacity": 0.6},
              "line": {"color": "#333333", "width": 1.0}, "fillcolor": "rgba(255,255,255,0)",
              "text": [f"run {int(r)}" for r in runs]}
