@@ -98,9 +98,18 @@ def many_lines(x: np.ndarray, ys: np.ndarray) -> tuple[dict | list, dict | list]
     return arr(xx.ravel()), arr(yy.ravel())
 
 
+def esc(text) -> str:
+    """User text (a channel, unit, factor or group name) for a plotly text field. plotly.js reads
+    a few HTML tags in titles, names and hover text (``<b>``, ``<br>``, ``<a href>``) and decodes
+    entities, so ``<``, ``>`` and ``&`` are written as entities: shown as typed, never markup."""
+    import html
+
+    return html.escape(str(text), quote=False)
+
+
 def label(name: str, unit: str = "") -> str:
-    """An axis title: ``name [unit]``, the quantity always named."""
-    return f"{name} [{unit}]" if unit else name
+    """An axis title: ``name [unit]``, the quantity always named (both escaped, :func:`esc`)."""
+    return f"{esc(name)} [{esc(unit)}]" if unit else esc(name)
 
 
 def axis_name(kind: str, k: int) -> str:
@@ -231,12 +240,17 @@ def install_plotly_js(folder: Path) -> Path:
     if not (dst.is_file() and dst.stat().st_size == src.stat().st_size):
         tmp = dst.with_name(f".plotly.min.js.{os.getpid()}.tmp")
         try:
-            os.link(src, tmp)
-        except OSError:
-            import shutil
+            try:
+                os.link(src, tmp)  # same file system: no copy
+            except OSError:
+                import shutil
 
-            shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
+                with open(src, "rb") as fi, open(tmp, "wb") as fo:
+                    shutil.copyfileobj(fi, fo, 1 << 20)
+            os.replace(tmp, dst)
+        except OSError as exc:  # a full disk names the report's file, not the package's
+            tmp.unlink(missing_ok=True)
+            raise OSError(exc.errno, exc.strerror, str(dst)) from None
     return dst
 
 

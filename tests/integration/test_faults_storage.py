@@ -31,10 +31,11 @@ def _mount(*args: str) -> subprocess.CompletedProcess:
 
 @pytest.fixture
 def small_disk(tmp_path):
-    """A 4 MB tmpfs mounted at tmp_path/disk (unmounted afterwards)."""
+    """A 12 MB tmpfs mounted at tmp_path/disk (unmounted afterwards; room for a small study and its
+    report, whose plotly.js copy alone is 4.8 MB). The tests fill it to the byte they need."""
     d = tmp_path / "disk"
     d.mkdir()
-    res = _mount("-t", "tmpfs", "-o", "size=4m,mode=0755", "tmpfs", str(d))
+    res = _mount("-t", "tmpfs", "-o", "size=12m,mode=0755", "tmpfs", str(d))
     if res.returncode != 0:
         pytest.skip(f"cannot mount a small tmpfs here ({res.stderr.strip()}): disk-full needs root or CAP_SYS_ADMIN")
     try:
@@ -184,9 +185,10 @@ def test_report_on_a_full_disk_is_one_line(small_disk, tmp_path):
     assert code == 2, (stdout, err)
     line = one_error_line(err)
     assert line.startswith("stochveh: error: cannot write: No space left on device"), line
+    assert not list(out.rglob("*.tmp"))  # no temporary file left behind
+    filler.unlink()  # (reading the catalog, a WAL database, needs room for its shared-memory index)
     assert catalog_rows(out) == rows
     assert_bit_identical(data(out), before)
-    filler.unlink()
     code, stdout, err = cli_run("report", out)
     assert code == 0, err
     assert (out / "report" / "index.html").is_file()

@@ -121,8 +121,11 @@ def test_channel_names_never_become_paths_or_html(tmp_path):
     outside = [p for p in created if not p.is_relative_to(work / "s")]
     assert outside == [], outside  # nothing written outside the study folder
     assert not (tmp_path / "X").exists() and not any(p.name.startswith("X") for p in tmp_path.parent.iterdir())
-    figs = sorted(p.name for p in (work / "s" / "report" / "figures").glob("*_runs.png"))
+    figs = sorted(p.name for p in (work / "s" / "report" / "figures").glob("*_runs.js"))
     assert len(figs) == 3 and all("/" not in f and not f.startswith(".") and "<" not in f for f in figs)
+    # the interactive figures' text fields: the names shown as typed, never markup for plotly
+    texts = [(work / "s" / "report" / "figures" / f).read_text() for f in figs]
+    assert not any("<img" in t for t in texts) and sum("&lt;img src=x" in t for t in texts) == 1
     exported = sorted(p.name for p in (work / "s" / "exports" / "r000000").iterdir())
     assert len(exported) == 3 and all(set(f) <= set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-.")
                                       for f in exported)

@@ -131,14 +131,12 @@ class FigureWriter:
         fetched JSON file, loads from a page opened as a local file; and the page itself stays
         small however many runs its figures draw."""
         from ..figspec import dumps
+        from ..folder import atomic_write
 
         path = self.out_dir / (self.path(name).stem + ".js")
         el = f"fig-{len(self.specs)}-{path.stem}"
         self.specs.append(name)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(f"stochvehFigure({dumps(el)},{dumps(spec)});\n")
-        os.replace(tmp, path)
+        atomic_write(path, f"stochvehFigure({dumps(el)},{dumps(spec)});\n", fsync=False)
         self.written.append(path)
         src = os.path.relpath(path, self.html_dir).replace(os.sep, "/")
         height = int(spec.get("layout", {}).get("height", 420))

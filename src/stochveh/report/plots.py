@@ -213,6 +213,7 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
     x = np.asarray(ds[channel].values)
     labels = run_group_labels(ds) if ds.attrs.get("group_columns") else group_labels(ds)
     groups = list(dict.fromkeys(labels[idx])) if idx.size else []
+    shown_label = {g: fs.esc(g) for g in groups}  # user text in plotly text fields (fs.esc)
     n = max(1, len(groups))
     ncol = 2 if n > 2 else 1
     nrow = -(-n // ncol)
@@ -236,19 +237,19 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
                          "line": {"color": "rgba(140,140,140,0.45)", "width": 0.6}, "hoverinfo": "skip"})
         tb, lo, hi = _band(t, st["min"].values, st["max"].values, buckets)
         data.append({**common, "x": fs.arr(tb), "y": fs.arr(lo), "name": "min", "legendgroup": "band", "showlegend": False,
-                     "line": {"width": 0, "color": c}, "hovertemplate": "min %{y:.4g}<extra>" + g + "</extra>"})
+                     "line": {"width": 0, "color": c}, "hovertemplate": "min %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
         data.append({**common, "x": fs.arr(tb), "y": fs.arr(hi), "name": "min-max envelope", "legendgroup": "band",
                      "showlegend": first, "fill": "tonexty", "fillcolor": fs.rgba(c, 0.18), "line": {"width": 0, "color": c},
-                     "hovertemplate": "max %{y:.4g}<extra>" + g + "</extra>"})
+                     "hovertemplate": "max %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
         tm, ym = _minmax_decimate(t, st["mean"].values, buckets)
         data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": "mean", "legendgroup": "mean", "showlegend": first,
-                     "line": {"color": c, "width": 1.6}, "hovertemplate": "mean %{y:.4g}<extra>" + g + "</extra>"})
+                     "line": {"color": c, "width": 1.6}, "hovertemplate": "mean %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
         for q, dash in zip(percentiles, dashes):
             tq, yq = _minmax_decimate(t, st[f"p{q:g}".replace(".", "_")].values, buckets)
             data.append({**common, "x": fs.arr(tq), "y": fs.arr(yq), "name": f"p{q:g} percentile", "legendgroup": f"p{q:g}",
                          "showlegend": first, "line": {"color": c, "width": 1.0, "dash": dash},
-                         "hovertemplate": f"p{q:g} " + "%{y:.4g}<extra>" + g + "</extra>"})
-        notes.append(fs.panel_title((g + ": " if g else "") + f"{gidx.size} runs"
+                         "hovertemplate": f"p{q:g} " + "%{y:.4g}<extra>" + shown_label[g] + "</extra>"})
+        notes.append(fs.panel_title((shown_label[g] + ": " if g else "") + f"{gidx.size} runs"
                                     + (f" ({shown.size} drawn)" if shown.size < gidx.size else ""), xr_, yr_, layout))
         layout[fs.axis_name("y", gi)]["title"] = {"text": ylab, "font": {"size": 10}}
         if gi + ncol >= n:  # the bottom panel of each column; the others share (match) its time axis
@@ -258,8 +259,8 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
         st_g = st["std"].values
         ts, ys = _minmax_decimate(t, st_g, buckets)
         data.append({"type": "scatter", "mode": "lines", "xaxis": refs[-1][0], "yaxis": refs[-1][1], "x": fs.arr(ts),
-                     "y": fs.arr(ys), "name": g or "std", "legend": "legend2", "line": {"color": c, "width": 1.1},
-                     "hovertemplate": "std %{y:.4g}<extra>" + (g or "") + "</extra>"})
+                     "y": fs.arr(ys), "name": shown_label[g] or "std", "legend": "legend2", "line": {"color": c, "width": 1.1},
+                     "hovertemplate": "std %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
     k = len(refs) - 1
     layout[fs.axis_name("x", k)]["title"] = {"text": "time [s]", "font": {"size": 10}}
     layout[fs.axis_name("y", k)]["title"] = {"text": "std of " + ylab, "font": {"size": 10}}
@@ -274,7 +275,7 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
     layout["legend2"] = {"orientation": "h", "x": 0.0, "xanchor": "left", "yref": "container", "y": 0.0, "yanchor": "bottom",
                          "font": {"size": 9}}
     layout["margin"] = {"l": 70, "r": 20, "t": 90, "b": 60 + 16 * len(groups)}
-    title = f"{channel}: runs, envelope, mean and {', '.join(f'p{q:g}' for q in percentiles)} percentiles"
+    title = f"{fs.esc(channel)}: runs, envelope, mean and {', '.join(f'p{q:g}' for q in percentiles)} percentiles"
     spec = fs.figure(data, layout, title=title, height=height)
     spec["layout"]["title"].update({"yref": "container", "y": 1.0 - 8.0 / height, "yanchor": "top"})
     return spec
