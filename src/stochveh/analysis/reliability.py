@@ -763,26 +763,69 @@ def label_margin(labels, fontsize: float = 8.0) -> float:
     return 0.35 + 0.0075 * fontsize * n
 
 
-def plot_exceedance(values, fit: ExtremeFit | None = None, threshold: float | None = None, *, ax=None, label: str = "", units: str = ""):
-    """Empirical exceedance curve ``P(Y > y)`` (Weibull plotting positions ``i/(n+1)``), with the
-    fitted extreme-value model and the threshold when given. Returns the matplotlib Axes."""
+def exceedance_curve(values, fit: ExtremeFit | None = None, threshold: float | None = None) -> dict:
+    """The data of the exceedance figure (shared by :func:`plot_exceedance` and
+    :func:`spec_exceedance`): the finite values sorted downwards with their Weibull plotting
+    positions ``i/(n+1)`` (``y``, ``p``) and, with a fit, the model's survival function on a grid
+    from a little below the smallest value (or the threshold) to 30 % of the span beyond the
+    largest (``grid``, ``sf``; points where it is 0 dropped: the log axis cannot draw them)."""
     y, _ = finite_values(values)
-    _, ax = new_axes(ax, (6.0, 4.0))
     ys = np.sort(y)[::-1]
-    pp = np.arange(1, ys.size + 1) / (ys.size + 1.0)
-    ax.semilogy(ys, pp, "o", ms=4, label="runs (i/(n+1))")
-    if fit is not None:
+    out = {"y": ys, "p": np.arange(1, ys.size + 1) / (ys.size + 1.0)}
+    if fit is not None and ys.size:
         lo = min(ys.min(), threshold if threshold is not None else ys.min())
         hi = max(ys.max(), threshold if threshold is not None else ys.max())
         span = hi - lo if hi > lo else 1.0
         grid = np.linspace(lo - 0.05 * span, hi + 0.3 * span, 200)
         sf = fit.dist.sf(grid)
         ok = sf > 0
-        ax.semilogy(grid[ok], sf[ok], "-", label=f"{fit.model.upper()} fit")
+        out["grid"], out["sf"] = grid[ok], sf[ok]
+    return out
+
+
+#: the probability axis of the exceedance figure
+EXCEEDANCE_LABEL = "exceedance probability P(Y > y) [-]"
+
+
+def plot_exceedance(values, fit: ExtremeFit | None = None, threshold: float | None = None, *, ax=None, label: str = "", units: str = ""):
+    """Empirical exceedance curve ``P(Y > y)`` (Weibull plotting positions ``i/(n+1)``), with the
+    fitted extreme-value model and the threshold when given. Returns the matplotlib Axes."""
+    _, ax = new_axes(ax, (6.0, 4.0))
+    c = exceedance_curve(values, fit, threshold)
+    ax.semilogy(c["y"], c["p"], "o", ms=4, label="runs (i/(n+1))")
+    if "grid" in c:
+        ax.semilogy(c["grid"], c["sf"], "-", label=f"{fit.model.upper()} fit")
     if threshold is not None:
         ax.axvline(threshold, color="k", ls="--", lw=1, label=f"threshold {threshold:.4g}")
     ax.set_xlabel(f"{label} [{units}]" if units else label)
-    ax.set_ylabel("P(Y > y)")
+    ax.set_ylabel(EXCEEDANCE_LABEL)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     return ax
+
+
+def spec_exceedance(values, fit: ExtremeFit | None = None, threshold: float | None = None, *, label: str = "", units: str = "",
+                    title: str = "") -> dict:
+    """:func:`plot_exceedance` as a plotly.js spec (:mod:`stochveh.figspec`): the runs at their
+    plotting positions, the fitted tail model and the threshold (a dashed vertical line in the
+    legend) on a logarithmic probability axis; the x axis names the quantity and its unit and
+    its title is kept inside the figure (``automargin``)."""
+    from .. import figspec as fs
+
+    c = exceedance_curve(values, fit, threshold)
+    xlab = fs.label(label or "value", units if units not in ("", "1") else "")
+    data = [{"type": "scatter", "mode": "markers", "x": fs.arr(c["y"], "f8"), "y": fs.arr(c["p"], "f8"), "name": "runs (i/(n+1))",
+             "marker": {"color": fs.color(0), "size": 6}, "hovertemplate": "%{x:.4g}: P = %{y:.3g}<extra>run</extra>"}]
+    if "grid" in c:
+        data.append({"type": "scatter", "mode": "lines", "x": fs.arr(c["grid"], "f8"), "y": fs.arr(c["sf"], "f8"),
+                     "name": f"{fit.model.upper()} fit", "line": {"color": fs.color(1), "width": 1.6},
+                     "hovertemplate": "%{x:.4g}: P = %{y:.3g}<extra>" + fit.model.upper() + "</extra>"})
+    layout = {"xaxis": {"title": {"text": xlab}, "automargin": True},
+              "yaxis": {"title": {"text": EXCEEDANCE_LABEL}, "type": "log", "exponentformat": "power", "automargin": True},
+              "legend": {"x": 0.99, "xanchor": "right", "y": 0.99, "yanchor": "top", "bgcolor": "rgba(255,255,255,0.7)",
+                         "font": {"size": 10}}}
+    if threshold is not None:
+        layout["shapes"] = [{"type": "line", "xref": "x", "yref": "paper", "x0": float(threshold), "x1": float(threshold), "y0": 0,
+                             "y1": 1, "line": {"color": "#000000", "width": 1, "dash": "dash"}, "showlegend": True,
+                             "name": f"threshold {threshold:.4g}" + (f" {units}" if units not in ("", "1") else "")}]
+    return fs.figure(data, layout, title=title or f"Exceedance of {xlab}")

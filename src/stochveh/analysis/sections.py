@@ -399,6 +399,7 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         except SpecError as exc:
             parts.append(_note(f"{ch}: {exc}"))
             continue
+        res.attrs["units"] = str(ds[ch].attrs.get("units", ""))  # of the output: the Morris axes carry it
         if multi:
             parts.append(_grouped_table(res, ch, metric, method, measure, figs))
             continue
@@ -413,17 +414,20 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                          f"{_fmt(r2[ms.index('srrc')]) if 'srrc' in ms else '–'} (SRC/SRRC explain little when it is low; "
                          "'undefined' = a PCC of a factor without effect on an exact function of the others).</p>")
             if measure in ms:
-                parts.append(figs.save(sens.plot_tornado(res, measure), f"sensitivity_tornado_{ch}"))
+                parts.append(figs.figure(f"sensitivity_tornado_{ch}", spec=lambda r=res: sens.spec_tornado(r, measure),
+                                         png=lambda r=res: sens.plot_tornado(r, measure)))
         elif method == "sobol":
             rows = [[f, res["S1"].sel(factor=f).item(), res["S1_conf"].sel(factor=f).item(), res["ST"].sel(factor=f).item(),
                      res["ST_conf"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "S1", "± (S1)", "ST", "± (ST)"], rows))
-            parts.append(figs.save(sens.plot_sobol_bars(res), f"sensitivity_sobol_{ch}"))
+            parts.append(figs.figure(f"sensitivity_sobol_{ch}", spec=lambda r=res: sens.spec_sobol_bars(r),
+                                     png=lambda r=res: sens.plot_sobol_bars(r)))
         else:
             rows = [[f, res["mu_star"].sel(factor=f).item(), res["mu_star_conf"].sel(factor=f).item(), res["mu"].sel(factor=f).item(),
                      res["sigma"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "mu*", "± (mu*)", "mu", "sigma"], rows))
-            parts.append(figs.save(sens.plot_morris(res), f"sensitivity_morris_{ch}"))
+            parts.append(figs.figure(f"sensitivity_morris_{ch}", spec=lambda r=res: sens.spec_morris(r),
+                                     png=lambda r=res: sens.plot_morris(r)))
     if sub.get("time_resolved", True) and ds.sizes.get("time", 1) > 20:
         for ch in names:
             try:
@@ -433,7 +437,8 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                     index=measure if method == "correlation" else None, group=0 if multi else None,
                 )
                 parts.append(f"<h3>{html.escape(ch)}: time-resolved{' (' + html.escape(groups[0][0]) + ')' if multi else ''}</h3>")
-                parts.append(figs.save(sens.plot_sensitivity_heatmap(tr), f"sensitivity_time_{ch}"))
+                parts.append(figs.figure(f"sensitivity_time_{ch}", spec=lambda d=tr: sens.spec_sensitivity_heatmap(d),
+                                         png=lambda d=tr: sens.plot_sensitivity_heatmap(d)))
             except SpecError as exc:
                 parts.append(_note(f"{ch} (time-resolved): {exc}"))
     return {"title": "Sensitivity", "html": "".join(parts)}
@@ -476,11 +481,12 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     first.attrs["channel"] = f"{ch} ({labels[0]})"
     first.attrs["n"] = int(res["n_runs"].isel(group=0))
     if method == "correlation":
-        out += figs.save(sens.plot_tornado(first, measure), f"sensitivity_tornado_{ch}")
+        out += figs.figure(f"sensitivity_tornado_{ch}", spec=lambda: sens.spec_tornado(first, measure),
+                           png=lambda: sens.plot_tornado(first, measure))
     elif method == "sobol":
-        out += figs.save(sens.plot_sobol_bars(first), f"sensitivity_sobol_{ch}")
+        out += figs.figure(f"sensitivity_sobol_{ch}", spec=lambda: sens.spec_sobol_bars(first), png=lambda: sens.plot_sobol_bars(first))
     else:
-        out += figs.save(sens.plot_morris(first), f"sensitivity_morris_{ch}")
+        out += figs.figure(f"sensitivity_morris_{ch}", spec=lambda: sens.spec_morris(first), png=lambda: sens.plot_morris(first))
     return out
 
 
@@ -563,11 +569,9 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
             row += [float("nan"), "–", "–"]
         rows.append(row)
         if first:
-            units = ds[ch].attrs.get("units", "")
-            ax = rel.plot_exceedance(y.values, fit, u, label=f"{ch} {metric}", units=units)
-            if multi:
-                ax.set_title(f"{ch}: {label}", fontsize=8)
-            parts.append(figs.save(ax, f"reliability_{ch}"))
+            kw = {"label": f"{ch} {metric}", "units": str(ds[ch].attrs.get("units", "")), "title": f"{ch}: {label}" if multi else ""}
+            parts.append(figs.figure(f"reliability_{ch}", spec=lambda v=y.values, f=fit, u=u, kw=kw: rel.spec_exceedance(v, f, u, **kw),
+                                     png=lambda v=y.values, f=fit, u=u, kw=kw: _exceedance_png(v, f, u, **kw)))
     if warnings:
         parts.insert(1, _note(f"The {extreme.upper()} tail model fits poorly (Anderson-Darling bootstrap p < 0.05) for "
                               f"{len(warnings)} of {len(rows)} estimates ({', '.join(warnings[:6])}{', ...' if len(warnings) > 6 else ''}): "
@@ -576,6 +580,14 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         parts.insert(1, _table(["channel", "threshold", "runs", "excluded", "exceed", "p = k/n", "Wilson", "Clopper-Pearson",
                                 f"p ({extreme})", "tail-model interval", "fit p (A-D)"], rows))
     return {"title": "Reliability", "html": "".join(parts)}
+
+
+def _exceedance_png(values, fit, u, *, label, units, title):
+    """The reliability section's exceedance PNG (:func:`rel.plot_exceedance`, titled by group)."""
+    ax = rel.plot_exceedance(values, fit, u, label=label, units=units)
+    if title:
+        ax.set_title(title, fontsize=8)
+    return ax
 
 
 def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: dict | None = None) -> dict | None:

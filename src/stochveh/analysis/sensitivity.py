@@ -691,6 +691,50 @@ def plot_tornado(res: xr.Dataset, measure: str = "srrc", ax=None):
     return ax
 
 
+def _wrapped(text: str, width: int = 90) -> str:
+    import textwrap
+
+    return "<br>".join(textwrap.wrap(text, width)) or text
+
+
+def _bar_errors(v, lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """Distances from each value down to ``lo`` and up to ``hi`` (0 where undefined)."""
+    return np.maximum(np.nan_to_num(v - lo), 0.0), np.maximum(np.nan_to_num(hi - v), 0.0)
+
+
+def spec_tornado(res: xr.Dataset, measure: str = "srrc") -> dict:
+    """:func:`plot_tornado` as a plotly.js spec (:mod:`stochveh.figspec`): the same bars (largest
+    |value| on top, negative red, positive blue), the bootstrap interval as error bars, the same
+    title; hovering a bar gives the value and its interval ("undefined" where the measure is)."""
+    from .. import figspec as fs
+
+    v = np.asarray(res["value"].sel(measure=measure).values, dtype=float)
+    lo = np.asarray(res["low"].sel(measure=measure).values, dtype=float)
+    hi = np.asarray(res["high"].sel(measure=measure).values, dtype=float)
+    names = text_array(res["factor"].values)
+    order = np.argsort(np.nan_to_num(np.abs(v), nan=-1.0))  # ascending: plotly draws the first category at the bottom
+    vv, lo_o, hi_o = v[order], lo[order], hi[order]
+    colors = [fs.color(3) if x < 0 else fs.color(0) for x in np.nan_to_num(vv)]
+    text = [("undefined" if not np.isfinite(a) else f"{a:.3f}" + (f" [{b:.2f}, {c:.2f}]" if np.isfinite(b) else ""))
+            for a, b, c in zip(vv, lo_o, hi_o)]
+    bar = {"type": "bar", "orientation": "h", "x": fs.arr(vv), "y": [str(n) for n in names[order]], "name": measure.upper(),
+           "showlegend": False, "marker": {"color": colors, "opacity": 0.8}, "customdata": text,
+           "hovertemplate": "%{y}: %{customdata}<extra></extra>"}
+    if np.isfinite(lo).any():
+        minus, plus = _bar_errors(vv, lo_o, hi_o)
+        bar["error_x"] = {"type": "data", "symmetric": False, "array": fs.arr(plus), "arrayminus": fs.arr(minus),
+                          "color": "#000000", "thickness": 1, "width": 3}
+    r2 = float(res["r2"].sel(measure=measure)) if "r2" in res else float("nan")
+    extra = f", R² = {r2:.2f}" if np.isfinite(r2) else ""
+    head = f"{measure.upper()} of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"
+    layout = {"xaxis": {"title": {"text": measure.upper()}, "range": [-1.05, 1.05], "zeroline": True, "zerolinecolor": "#000000",
+                        "zerolinewidth": 1},
+              "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True},
+              "margin": {"l": 70, "r": 20, "t": 70, "b": 55}}
+    return fs.figure([bar], layout, title=_wrapped(head) + f"<br>(n = {res.attrs.get('n', '?')}{extra})",
+                     height=int(150 + 32 * res.sizes["factor"]))
+
+
 def plot_sobol_bars(res: xr.Dataset, ax=None):
     """Grouped bars of ``S1`` and ``ST`` per factor with their confidence half-widths."""
     names = text_array(res["factor"].values)
@@ -707,6 +751,32 @@ def plot_sobol_bars(res: xr.Dataset, ax=None):
     return ax
 
 
+def spec_sobol_bars(res: xr.Dataset) -> dict:
+    """:func:`plot_sobol_bars` as a plotly.js spec: grouped S1 / ST bars per factor with their
+    confidence half-widths as error bars."""
+    from .. import figspec as fs
+
+    names = [str(n) for n in text_array(res["factor"].values)]
+    data = []
+    for k, (var, name) in enumerate((("S1", "S1 (first order)"), ("ST", "ST (total)"))):
+        val = np.asarray(res[var].values, dtype=float)
+        conf = np.nan_to_num(np.asarray(res[f"{var}_conf"].values, dtype=float))
+        data.append({"type": "bar", "x": names, "y": fs.arr(val), "name": name, "marker": {"color": fs.color(k)},
+                     "error_y": {"type": "data", "array": fs.arr(np.abs(conf)), "color": "#000000", "thickness": 1, "width": 3},
+                     "hovertemplate": f"{var}" + " %{x}: %{y:.3f}<extra></extra>"})
+    layout = {"barmode": "group",
+              "xaxis": {"title": {"text": "factor"}, "type": "category", "tickangle": -30 if len(names) > 4 else 0, "automargin": True},
+              "yaxis": {"title": {"text": "Sobol' index [-]"}, "zeroline": True, "zerolinecolor": "#000000", "zerolinewidth": 1}}
+    title = f"Sobol' indices of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')} (N = {res.attrs.get('n_base', '?')})"
+    return fs.figure(data, layout, title=_wrapped(title))
+
+
+def morris_label(name: str, unit: str) -> str:
+    """Axis label of a Morris measure: an elementary effect is a change of the output per unit
+    step of the (unit-cube) factor, so it carries the output's unit."""
+    return f"{name} [{unit}]" if unit and unit != "1" else name
+
+
 def plot_morris(res: xr.Dataset, ax=None):
     """Morris ``mu*`` against ``sigma`` with the ``mu*`` interval; labels per factor."""
     fig, ax = new_axes(ax, (6.0, 4.0))
@@ -716,11 +786,32 @@ def plot_morris(res: xr.Dataset, ax=None):
         ax.annotate(name, (a, b), textcoords="offset points", xytext=(4, 4), fontsize=8)
     hi = float(np.nanmax(np.concatenate([ms + cf, sg]))) if ms.size else 1.0
     ax.plot([0, hi], [0, hi], "k:", lw=0.8, label="sigma = mu*")
-    ax.set_xlabel("mu* (mean |elementary effect|)")
-    ax.set_ylabel("sigma")
+    unit = str(res.attrs.get("units", ""))
+    ax.set_xlabel(morris_label("mu* (mean |elementary effect|)", unit))
+    ax.set_ylabel(morris_label("sigma", unit))
     ax.legend(fontsize=8)
     ax.set_title(f"Morris screening of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}", fontsize=9)
     return ax
+
+
+def spec_morris(res: xr.Dataset) -> dict:
+    """:func:`plot_morris` as a plotly.js spec: ``mu*`` against ``sigma`` per factor (labelled),
+    the ``mu*`` interval as error bars and the line ``sigma = mu*``."""
+    from .. import figspec as fs
+
+    ms, sg, cf = (np.asarray(res[k].values, dtype=float) for k in ("mu_star", "sigma", "mu_star_conf"))
+    names = [str(n) for n in text_array(res["factor"].values)]
+    unit = str(res.attrs.get("units", ""))
+    data = [{"type": "scatter", "mode": "markers+text", "x": fs.arr(ms), "y": fs.arr(sg), "text": names,
+             "textposition": "top right", "name": "factors", "showlegend": False, "marker": {"color": fs.color(0), "size": 7},
+             "error_x": {"type": "data", "array": fs.arr(np.abs(np.nan_to_num(cf))), "color": fs.color(0), "thickness": 1, "width": 3},
+             "hovertemplate": "%{text}: mu* %{x:.4g}, sigma %{y:.4g}<extra></extra>"}]
+    hi = float(np.nanmax(np.concatenate([ms + cf, sg]))) if ms.size else 1.0
+    data.append({"type": "scatter", "mode": "lines", "x": [0.0, hi], "y": [0.0, hi], "name": "sigma = mu*",
+                 "line": {"color": "#000000", "width": 0.8, "dash": "dot"}, "hoverinfo": "skip"})
+    layout = {"xaxis": {"title": {"text": morris_label("mu* (mean |elementary effect|)", unit)}, "rangemode": "tozero"},
+              "yaxis": {"title": {"text": morris_label("sigma", unit)}, "rangemode": "tozero"}}
+    return fs.figure(data, layout, title=_wrapped(f"Morris screening of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"))
 
 
 def plot_sensitivity_heatmap(da: xr.DataArray, ax=None):
@@ -742,3 +833,31 @@ def plot_sensitivity_heatmap(da: xr.DataArray, ax=None):
     ax.set_xlabel("time [s]")
     ax.set_title(f"Time-resolved {da.attrs.get('index', '')} of {da.attrs.get('channel', '')} window {da.attrs.get('metric', '')}", fontsize=9)
     return ax
+
+
+#: matplotlib's ``RdBu_r`` (ColorBrewer RdBu, 11 classes, reversed: blue negative, red positive)
+RDBU_R = ["#053061", "#2166ac", "#4393c3", "#92c5de", "#d1e5f0", "#f7f7f7", "#fddbc7", "#f4a582", "#d6604d", "#b2182b", "#67001f"]
+
+
+def spec_sensitivity_heatmap(da: xr.DataArray) -> dict:
+    """:func:`plot_sensitivity_heatmap` as a plotly.js spec: a heatmap of the index per factor
+    (rows) and time window (cells spanning each window's start to end), the same colour scales
+    (signed measures on [-1, 1] blue-white-red, others from 0, viridis)."""
+    from .. import figspec as fs
+
+    vals = np.asarray(da.values, dtype=float)
+    edges = np.append(da["window_start"].values, da["window_end"].values[-1]).astype(float)
+    index = str(da.attrs.get("index", ""))
+    if index in SIGNED:
+        scale = {"colorscale": [[k / (len(RDBU_R) - 1), c] for k, c in enumerate(RDBU_R)], "zmin": -1.0, "zmax": 1.0}
+    else:
+        top = float(np.nanmax(vals)) if np.isfinite(vals).any() else 1.0
+        scale = {"colorscale": "Viridis", "zmin": 0.0, "zmax": max(top, 1e-12)}
+    names = [str(n) for n in text_array(da["factor"].values)]
+    trace = {"type": "heatmap", "z": fs.arr(vals), "x": fs.arr(edges), "y": names, "name": index, **scale,
+             "colorbar": {"title": {"text": index, "side": "right"}},
+             "hovertemplate": "%{y}, window at t ≈ %{x:.3g} s: " + index + " %{z:.3f}<extra></extra>"}
+    layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": False},
+              "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True, "showgrid": False}}
+    title = f"Time-resolved {index} of {da.attrs.get('channel', '')} window {da.attrs.get('metric', '')}"
+    return fs.figure([trace], layout, title=_wrapped(title), height=int(170 + 36 * da.sizes["factor"]))
