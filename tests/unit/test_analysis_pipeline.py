@@ -216,8 +216,8 @@ def test_study_report_has_analysis_sections(sine_study):
     assert "analysis failed" not in page
     assert "Placeholder material data" in page
     assert (out / "report" / "figures" / "fatigue_cycles_load.png").is_file()
-    assert (out / "report" / "figures" / "sensitivity_tornado_load.png").is_file()
-    assert (out / "report" / "figures" / "reliability_load.png").is_file()
+    assert (out / "report" / "figures" / "sensitivity_tornado_load.js").is_file()  # interactive by default: a spec, no PNG
+    assert (out / "report" / "figures" / "reliability_load.js").is_file()
 
 
 def test_report_sections_config_overrides(sine_study, tmp_path):
