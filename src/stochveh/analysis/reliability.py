@@ -814,6 +814,8 @@ def spec_exceedance(values, fit: ExtremeFit | None = None, threshold: float | No
 
     c = exceedance_curve(values, fit, threshold)
     xlab = fs.label(label or "value", units if units not in ("", "1") else "")
+    # float64 arrays: the hover shows each run's value as stored, and a tail probability below
+    # float32's range (far extrapolation) stays > 0 on the log axis
     data = [{"type": "scatter", "mode": "markers", "x": fs.arr(c["y"], "f8"), "y": fs.arr(c["p"], "f8"), "name": "runs (i/(n+1))",
              "marker": {"color": fs.color(0), "size": 6}, "hovertemplate": "%{x:.4g}: P = %{y:.3g}<extra>run</extra>"}]
     if "grid" in c:
