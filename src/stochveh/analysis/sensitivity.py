@@ -697,6 +697,17 @@ def _wrapped(text: str, width: int = 90) -> str:
     return "<br>".join(textwrap.wrap(text, width)) or text
 
 
+def _spec(data: list[dict], layout: dict, title: str, height: int = 420) -> dict:
+    """:func:`stochveh.figspec.figure`; a title of several lines (a group's label is long)
+    pushes the top margin instead of running into the plot (plotly's title ``automargin``)."""
+    from .. import figspec as fs
+
+    spec = fs.figure(data, layout, title=title, height=height)
+    if "<br>" in title:
+        spec["layout"]["title"]["automargin"] = True
+    return spec
+
+
 def _bar_errors(v, lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """Distances from each value down to ``lo`` and up to ``hi`` (0 where undefined)."""
     return np.maximum(np.nan_to_num(v - lo), 0.0), np.maximum(np.nan_to_num(hi - v), 0.0)
@@ -729,10 +740,8 @@ def spec_tornado(res: xr.Dataset, measure: str = "srrc") -> dict:
     head = f"{measure.upper()} of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"
     layout = {"xaxis": {"title": {"text": measure.upper()}, "range": [-1.05, 1.05], "zeroline": True, "zerolinecolor": "#000000",
                         "zerolinewidth": 1},
-              "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True},
-              "margin": {"l": 70, "r": 20, "t": 70, "b": 55}}
-    return fs.figure([bar], layout, title=_wrapped(head) + f"<br>(n = {res.attrs.get('n', '?')}{extra})",
-                     height=int(150 + 32 * res.sizes["factor"]))
+              "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True}}
+    return _spec([bar], layout, _wrapped(head) + f"<br>(n = {res.attrs.get('n', '?')}{extra})", height=int(150 + 32 * res.sizes["factor"]))
 
 
 def plot_sobol_bars(res: xr.Dataset, ax=None):
@@ -768,7 +777,7 @@ def spec_sobol_bars(res: xr.Dataset) -> dict:
               "xaxis": {"title": {"text": "factor"}, "type": "category", "tickangle": -30 if len(names) > 4 else 0, "automargin": True},
               "yaxis": {"title": {"text": "Sobol' index [-]"}, "zeroline": True, "zerolinecolor": "#000000", "zerolinewidth": 1}}
     title = f"Sobol' indices of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')} (N = {res.attrs.get('n_base', '?')})"
-    return fs.figure(data, layout, title=_wrapped(title))
+    return _spec(data, layout, _wrapped(title))
 
 
 def morris_label(name: str, unit: str) -> str:
@@ -811,7 +820,7 @@ def spec_morris(res: xr.Dataset) -> dict:
                  "line": {"color": "#000000", "width": 0.8, "dash": "dot"}, "hoverinfo": "skip"})
     layout = {"xaxis": {"title": {"text": morris_label("mu* (mean |elementary effect|)", unit)}, "rangemode": "tozero"},
               "yaxis": {"title": {"text": morris_label("sigma", unit)}, "rangemode": "tozero"}}
-    return fs.figure(data, layout, title=_wrapped(f"Morris screening of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"))
+    return _spec(data, layout, _wrapped(f"Morris screening of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"))
 
 
 def plot_sensitivity_heatmap(da: xr.DataArray, ax=None):
@@ -860,4 +869,4 @@ def spec_sensitivity_heatmap(da: xr.DataArray) -> dict:
     layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": False},
               "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True, "showgrid": False}}
     title = f"Time-resolved {index} of {da.attrs.get('channel', '')} window {da.attrs.get('metric', '')}"
-    return fs.figure([trace], layout, title=_wrapped(title), height=int(170 + 36 * da.sizes["factor"]))
+    return _spec([trace], layout, _wrapped(title), height=int(170 + 36 * da.sizes["factor"]))
