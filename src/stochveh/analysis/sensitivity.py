@@ -691,20 +691,23 @@ def plot_tornado(res: xr.Dataset, measure: str = "srrc", ax=None):
     return ax
 
 
-def _wrapped(text: str, width: int = 90) -> str:
+def _wrapped(text: str, width: int = 100) -> str:
     import textwrap
 
     return "<br>".join(textwrap.wrap(text, width)) or text
 
 
 def _spec(data: list[dict], layout: dict, title: str, height: int = 420) -> dict:
-    """:func:`stochveh.figspec.figure`; a title of several lines (a group's label is long)
-    pushes the top margin instead of running into the plot (plotly's title ``automargin``)."""
+    """:func:`stochveh.figspec.figure` with the title (one or more lines: a group's label is
+    long) at the top of the figure and a top margin that holds all its lines."""
     from .. import figspec as fs
 
-    spec = fs.figure(data, layout, title=title, height=height)
-    if "<br>" in title:
-        spec["layout"]["title"]["automargin"] = True
+    lines = title.count("<br>") + 1
+    top = 32 + 18 * lines
+    spec = fs.figure(data, layout, title=title, height=height + 18 * (lines - 1))
+    lay = spec["layout"]
+    lay["margin"] = {**lay["margin"], "t": top}
+    lay["title"].update({"yref": "container", "y": 1.0 - 14.0 / lay["height"], "yanchor": "top"})
     return spec
 
 
@@ -776,8 +779,9 @@ def spec_sobol_bars(res: xr.Dataset) -> dict:
     layout = {"barmode": "group",
               "xaxis": {"title": {"text": "factor"}, "type": "category", "tickangle": -30 if len(names) > 4 else 0, "automargin": True},
               "yaxis": {"title": {"text": "Sobol' index [-]"}, "zeroline": True, "zerolinecolor": "#000000", "zerolinewidth": 1}}
-    title = f"Sobol' indices of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')} (N = {res.attrs.get('n_base', '?')})"
-    return _spec(data, layout, _wrapped(title))
+    head = f"Sobol' indices of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"
+    tail = f"(N = {res.attrs.get('n_base', '?')})"
+    return _spec(data, layout, f"{head} {tail}" if len(head) + len(tail) < 100 else f"{_wrapped(head)}<br>{tail}")
 
 
 def morris_label(name: str, unit: str) -> str:
