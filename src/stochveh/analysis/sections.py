@@ -407,7 +407,8 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         factors = [str(f) for f in res["factor"].values]
         if method == "correlation":
             ms = [str(m) for m in res["measure"].values]
-            rows = [[f] + [_cell(res, m, f) for m in ms] for f in factors]
+            cells = [_cells(res, m) for m in ms]
+            rows = [[f] + [c[j] for c in cells] for j, f in enumerate(factors)]
             r2 = res["r2"].values
             parts.append(_table(["factor"] + [m.upper() for m in ms], rows))
             parts.append(f"<p>R² of the linear regression {_fmt(r2[ms.index('src')]) if 'src' in ms else '–'}, of the rank regression "
@@ -444,13 +445,22 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
     return {"title": "Sensitivity", "html": "".join(parts)}
 
 
-def _cell(res, m, f) -> str:
-    v = res["value"].sel(measure=m, factor=f).item()
+def _cell(v: float, lo: float, hi: float) -> str:
     if not np.isfinite(v):
         return "undefined"
-    lo = res["low"].sel(measure=m, factor=f).item()
-    hi = res["high"].sel(measure=m, factor=f).item()
     return f"{v:.3f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{v:.3f}"
+
+
+def _cells(res, m) -> list[str]:
+    """The table cells of measure ``m`` per factor: value [interval], or "undefined" (the arrays
+    taken once: a label lookup per cell was a tenth of a second per report)."""
+    v, lo, hi = (np.asarray(res[k].sel(measure=m).values, dtype=float) for k in ("value", "low", "high"))
+    return [_cell(a, b, c) for a, b, c in zip(v, lo, hi)]
+
+
+def _by_group(res, name: str) -> np.ndarray:
+    """``res[name]`` as a (group, factor) array."""
+    return np.asarray(res[name].transpose("group", "factor").values, dtype=float)
 
 
 def _grouped_table(res, ch, metric, method, measure, figs) -> str:
@@ -459,21 +469,25 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     factors = [str(f) for f in res["factor"].values]
     rows = []
     if method == "correlation":
-        for f in factors:
-            rows.append([f] + [_cell(res.isel(group=k), measure, f) for k in range(len(labels))])
+        one = res.sel(measure=measure)
+        v, lo, hi = (_by_group(one, k) for k in ("value", "low", "high"))
+        for j, f in enumerate(factors):
+            rows.append([f] + [_cell(v[k, j], lo[k, j], hi[k, j]) for k in range(len(labels))])
         if measure in ("src", "srrc"):
-            rows.append(["R²"] + [_fmt(float(res["r2"].isel(group=k).sel(measure=measure))) for k in range(len(labels))])
+            r2 = np.asarray(one["r2"].transpose("group").values, dtype=float)
+            rows.append(["R²"] + [_fmt(float(x)) for x in r2])
         title = measure.upper()
     elif method == "sobol":
-        for f in factors:
-            rows.append([f] + [f"S1 {res['S1'].isel(group=k).sel(factor=f).item():.3f}, ST {res['ST'].isel(group=k).sel(factor=f).item():.3f}"
-                               for k in range(len(labels))])
+        s1, st = _by_group(res, "S1"), _by_group(res, "ST")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"S1 {s1[k, j]:.3f}, ST {st[k, j]:.3f}" for k in range(len(labels))])
         title = "Sobol' S1, ST"
     else:
-        for f in factors:
-            rows.append([f] + [f"{res['mu_star'].isel(group=k).sel(factor=f).item():.4g}" for k in range(len(labels))])
+        mu = _by_group(res, "mu_star")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"{mu[k, j]:.4g}" for k in range(len(labels))])
         title = "Morris mu*"
-    rows.append(["runs"] + [str(int(res["n_runs"].isel(group=k))) for k in range(len(labels))])
+    rows.append(["runs"] + [str(int(n)) for n in res["n_runs"].transpose("group").values])
     out = f"<h3>{html.escape(ch)} {html.escape(metric)}: {html.escape(title)} by group</h3>"
     out += _table(["factor"] + labels, rows)
     first = res.isel(group=0)
