@@ -198,3 +198,56 @@ def test_sections_write_specs_in_interactive_mode_and_pngs_in_png_mode(tmp_path,
     w.close()
     pngs = {p.stem for p in (tmp_path / "p" / "figures").iterdir()}
     assert pngs == set(specs) and all(p.suffix == ".png" for p in (tmp_path / "p" / "figures").iterdir())
+
+
+def _two_population_study(method: str) -> xr.Dataset:
+    """Two populations, each with the whole design (nominal row first); y = 3 a + b^2, doubled
+    in the degraded population (so its Morris mu* doubles and its Sobol' indices stay)."""
+    from SALib.sample import morris as morris_sample
+
+    from stochveh.uq.salib_designs import saltelli_design
+
+    if method == "saltelli":
+        u = saltelli_design(32, 3, np.random.default_rng(0), calc_second_order=False)
+        opts = {"samples": 32, "calc_second_order": False}
+    else:
+        u = morris_sample.sample({"num_vars": 3, "names": list("abc"), "bounds": [[0, 1]] * 3}, 8, num_levels=4, seed=1)
+        opts = {"trajectories": 8, "num_levels": 4}
+    u = np.vstack([np.full((1, 3), 0.5), u])
+    m = u.shape[0]
+    U = np.vstack([u, u])
+    y = 3 * U[:, 0] + U[:, 1] ** 2
+    y[m:] *= 2
+    return xr.Dataset(
+        {"y": (("run", "time"), y[:, None], {"units": "N"}), "design": (("run", "factor"), U), "unit_design": (("run", "factor"), U),
+         "status": ("run", np.array(["done"] * 2 * m, dtype=object)), "sample": ("run", np.r_[np.arange(m) - 1, np.arange(m) - 1]),
+         "population": ("run", np.array(["original"] * m + ["degraded"] * m, dtype=object))},
+        coords={"run": np.arange(2 * m), "time": [0.0], "factor": ["a", "b", "c"]},
+        attrs={"design_method": method, "design_options": json.dumps(opts), "group_columns": "population"})
+
+
+@pytest.mark.parametrize("method", ["saltelli", "morris"])
+def test_grouped_sobol_and_morris_tables_and_first_group_spec(tmp_path, method):
+    from stochveh.analysis.sections import FigureWriter, sensitivity_section
+
+    ds = _two_population_study(method)
+    w = FigureWriter(tmp_path / "figures", tmp_path, jobs=1, mode="interactive")
+    page = sensitivity_section(ds, w, {"sensitivity": {"n_boot": 30}})["html"]
+    res = sens.sensitivity_from_study(ds, "y", "last", n_boot=30)
+    (name, spec), = _specs(tmp_path / "figures").items()
+    _valid(spec)
+    first = res.isel(group=0)
+    if method == "saltelli":
+        assert name == "sensitivity_sobol_y" and "Sobol&#x27; S1, ST by group" in page
+        s1, st = (res[k].transpose("group", "factor").values for k in ("S1", "ST"))
+        for j, f in enumerate("abc"):
+            assert f"<tr><td>{f}</td><td>S1 {s1[0, j]:.3f}, ST {st[0, j]:.3f}</td><td>S1 {s1[1, j]:.3f}, ST {st[1, j]:.3f}</td></tr>" in page
+        np.testing.assert_allclose(fs.decode(spec["data"][0]["y"]), first["S1"].values, rtol=1e-6, atol=1e-7)
+    else:
+        mu = res["mu_star"].transpose("group", "factor").values
+        assert name == "sensitivity_morris_y" and "Morris mu* by group" in page
+        assert f"<tr><td>a</td><td>{mu[0, 0]:.4g}</td><td>{mu[1, 0]:.4g}</td></tr>" in page
+        assert mu[1, 0] == pytest.approx(2 * mu[0, 0])  # the doubled output doubles every elementary effect
+        np.testing.assert_allclose(fs.decode(spec["data"][0]["x"]), first["mu_star"].values, rtol=1e-6)
+        assert spec["layout"]["xaxis"]["title"]["text"].endswith("[N]")
+    assert "population = original" in spec["layout"]["title"]["text"]
