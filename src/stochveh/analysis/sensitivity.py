@@ -731,7 +731,7 @@ def spec_tornado(res: xr.Dataset, measure: str = "srrc") -> dict:
     colors = [fs.color(3) if x < 0 else fs.color(0) for x in np.nan_to_num(vv)]
     text = [("undefined" if not np.isfinite(a) else f"{a:.3f}" + (f" [{b:.2f}, {c:.2f}]" if np.isfinite(b) else ""))
             for a, b, c in zip(vv, lo_o, hi_o)]
-    bar = {"type": "bar", "orientation": "h", "x": fs.arr(vv), "y": [str(n) for n in names[order]], "name": measure.upper(),
+    bar = {"type": "bar", "orientation": "h", "x": fs.arr(vv), "y": [fs.esc(n) for n in names[order]], "name": measure.upper(),
            "showlegend": False, "marker": {"color": colors, "opacity": 0.8}, "customdata": text,
            "hovertemplate": "%{y}: %{customdata}<extra></extra>"}
     if np.isfinite(lo).any():
@@ -740,7 +740,7 @@ def spec_tornado(res: xr.Dataset, measure: str = "srrc") -> dict:
                           "color": "#000000", "thickness": 1, "width": 3}
     r2 = float(res["r2"].sel(measure=measure)) if "r2" in res else float("nan")
     extra = f", R² = {r2:.2f}" if np.isfinite(r2) else ""
-    head = f"{measure.upper()} of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"
+    head = f"{measure.upper()} of {fs.esc(res.attrs.get('channel', 'y'))} {res.attrs.get('metric', '')}"
     layout = {"xaxis": {"title": {"text": measure.upper()}, "range": [-1.05, 1.05], "zeroline": True, "zerolinecolor": "#000000",
                         "zerolinewidth": 1},
               "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True}}
@@ -768,7 +768,7 @@ def spec_sobol_bars(res: xr.Dataset) -> dict:
     confidence half-widths as error bars."""
     from .. import figspec as fs
 
-    names = [str(n) for n in text_array(res["factor"].values)]
+    names = [fs.esc(n) for n in text_array(res["factor"].values)]
     data = []
     for k, (var, name) in enumerate((("S1", "S1 (first order)"), ("ST", "ST (total)"))):
         val = np.asarray(res[var].values, dtype=float)
@@ -779,7 +779,7 @@ def spec_sobol_bars(res: xr.Dataset) -> dict:
     layout = {"barmode": "group",
               "xaxis": {"title": {"text": "factor"}, "type": "category", "tickangle": -30 if len(names) > 4 else 0, "automargin": True},
               "yaxis": {"title": {"text": "Sobol' index [-]"}, "zeroline": True, "zerolinecolor": "#000000", "zerolinewidth": 1}}
-    head = f"Sobol' indices of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"
+    head = f"Sobol' indices of {fs.esc(res.attrs.get('channel', 'y'))} {res.attrs.get('metric', '')}"
     tail = f"(N = {res.attrs.get('n_base', '?')})"
     return _spec(data, layout, f"{head} {tail}" if len(head) + len(tail) < 100 else f"{_wrapped(head)}<br>{tail}")
 
@@ -813,7 +813,7 @@ def spec_morris(res: xr.Dataset) -> dict:
     from .. import figspec as fs
 
     ms, sg, cf = (np.asarray(res[k].values, dtype=float) for k in ("mu_star", "sigma", "mu_star_conf"))
-    names = [str(n) for n in text_array(res["factor"].values)]
+    names = [fs.esc(n) for n in text_array(res["factor"].values)]
     unit = str(res.attrs.get("units", ""))
     data = [{"type": "scatter", "mode": "markers+text", "x": fs.arr(ms), "y": fs.arr(sg), "text": names,
              "textposition": "top right", "name": "factors", "showlegend": False, "marker": {"color": fs.color(0), "size": 7},
@@ -824,7 +824,7 @@ def spec_morris(res: xr.Dataset) -> dict:
                  "line": {"color": "#000000", "width": 0.8, "dash": "dot"}, "hoverinfo": "skip"})
     layout = {"xaxis": {"title": {"text": morris_label("mu* (mean |elementary effect|)", unit)}, "rangemode": "tozero"},
               "yaxis": {"title": {"text": morris_label("sigma", unit)}, "rangemode": "tozero"}}
-    return _spec(data, layout, _wrapped(f"Morris screening of {res.attrs.get('channel', 'y')} {res.attrs.get('metric', '')}"))
+    return _spec(data, layout, _wrapped(f"Morris screening of {fs.esc(res.attrs.get('channel', 'y'))} {res.attrs.get('metric', '')}"))
 
 
 def plot_sensitivity_heatmap(da: xr.DataArray, ax=None):
@@ -866,11 +866,11 @@ def spec_sensitivity_heatmap(da: xr.DataArray) -> dict:
     else:
         top = float(np.nanmax(vals)) if np.isfinite(vals).any() else 1.0
         scale = {"colorscale": "Viridis", "zmin": 0.0, "zmax": max(top, 1e-12)}
-    names = [str(n) for n in text_array(da["factor"].values)]
+    names = [fs.esc(n) for n in text_array(da["factor"].values)]
     trace = {"type": "heatmap", "z": fs.arr(vals), "x": fs.arr(edges), "y": names, "name": index, **scale,
              "colorbar": {"title": {"text": index, "side": "right"}},
              "hovertemplate": "%{y}, window at t ≈ %{x:.3g} s: " + index + " %{z:.3f}<extra></extra>"}
     layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": False},
               "yaxis": {"title": {"text": "factor"}, "type": "category", "automargin": True, "showgrid": False}}
-    title = f"Time-resolved {index} of {da.attrs.get('channel', '')} window {da.attrs.get('metric', '')}"
+    title = f"Time-resolved {index} of {fs.esc(da.attrs.get('channel', ''))} window {da.attrs.get('metric', '')}"
     return _spec([trace], layout, _wrapped(title), height=int(170 + 36 * da.sizes["factor"]))
