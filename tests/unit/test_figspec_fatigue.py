@@ -184,3 +184,15 @@ def test_one_value_per_run_compares_populations_by_their_cdfs(ds, tmp_path):
     assert a["name"] == f"original (n = {PER - 1})"  # road C cell, the nominal run left out
     cell = one.isel(run=np.flatnonzero((one["population"].values == "original") & (one["road"].values == "C")))
     np.testing.assert_allclose(fs.decode(a["x"])[1:], np.sort(cell["force"].values[1:, 0]))
+
+
+def test_user_text_is_shown_as_typed_never_markup(ds):
+    a, b = ds.isel(run=slice(1, PER)), ds.isel(run=slice(PER + 1, 2 * PER))
+    bad = '<img src=x onerror="alert(1)">'
+    res = fat.fatigue_ensemble(ds.rename({"force": bad}), bad, transfer=2.0)
+    parts = [(f"population = {bad}", res)]
+    specs = [cmp.spec_overlaid_envelopes(a, b, "force", (bad, "b")), cmp.spec_metric_distributions([1.0, 2.0], [1.5], (bad, "b")),
+             fat.spec_cycle_spectra(ds, res, parts), fat.spec_damage_by_group(parts, channel=bad)]
+    for spec in specs:
+        text = fs.dumps(spec)
+        assert "<img" not in text and "&lt;img src=x" in text

@@ -184,7 +184,8 @@ def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
 
     data: list[dict] = []
     p0, p1 = percentiles[0], percentiles[-1]
-    for k, (ds, lab) in enumerate(zip((ds_a, ds_b), labels)):
+    for k, (ds, raw) in enumerate(zip((ds_a, ds_b), labels)):
+        lab = fs.esc(raw)  # user text in plotly text fields
         st = _envelope_stats(ds, channel, percentiles)
         t = np.asarray(st["time"].values, dtype=float)
         c = fs.color(k)
@@ -208,7 +209,7 @@ def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
     layout = {"xaxis": {"title": {"text": "time [s]"}, "showgrid": True, "zeroline": False},
               "yaxis": {"title": {"text": fs.label(channel, units)}, "showgrid": True, "zeroline": False},
               "legend": legend, "margin": {"l": 70, "r": 20, "t": 50, "b": 55 + extra}}
-    return fs.figure(data, layout, title=title or f"{channel}: {labels[0]} vs {labels[1]}", height=400 + extra)
+    return fs.figure(data, layout, title=fs.esc(title or f"{channel}: {labels[0]} vs {labels[1]}"), height=400 + extra)
 
 
 def _ecdf(values) -> tuple[np.ndarray, np.ndarray]:
@@ -244,12 +245,13 @@ def spec_metric_distributions(a, b, labels=("A", "B"), xlabel: str = "", title: 
     from .. import figspec as fs
 
     data = []
-    for k, (v, lab) in enumerate(zip((a, b), labels)):
+    for k, (v, raw) in enumerate(zip((a, b), labels)):
         x, p = _ecdf(v)
+        lab = fs.esc(raw)  # user text in plotly text fields
         if x.size:
             data.append({"type": "scatter", "mode": "lines", "x": fs.arr(x, "f8"), "y": fs.arr(p), "name": f"{lab} (n = {x.size - 1})",
                          "line": {"color": fs.color(k), "width": 1.5, "shape": "hv"},
                          "hovertemplate": "%{x:.6g}: F = %{y:.3f}<extra>" + str(lab) + "</extra>"})
-    layout = {"xaxis": {"title": {"text": xlabel or "per-run value"}, "showgrid": True, "zeroline": False},
+    layout = {"xaxis": {"title": {"text": fs.esc(xlabel) or "per-run value"}, "showgrid": True, "zeroline": False},
               "yaxis": {"title": {"text": "empirical CDF"}, "range": [0.0, 1.02], "showgrid": True, "zeroline": False}}
-    return fs.figure(data, layout, title=title or f"{labels[0]} vs {labels[1]}: empirical CDFs", height=400)
+    return fs.figure(data, layout, title=fs.esc(title or f"{labels[0]} vs {labels[1]}: empirical CDFs"), height=400)

@@ -583,16 +583,17 @@ def spec_cycle_spectra(ds: xr.Dataset, result: xr.Dataset, per_group=None) -> di
 
     parts = _spectrum_parts(result, per_group)
     keys, names = _group_names([p[0] for p in parts], [p[1] for p in parts])
+    names = [fs.esc(n) for n in names]  # user text in plotly text fields
     data = [{"type": "scatter", "mode": "lines", "x": fs.arr(x), "y": fs.arr(y), "name": name,
              "line": {"color": fs.color(k), "width": 1.4, "shape": "hv"},
              "hovertemplate": "S ≥ %{x:.4g} Pa: %{y:.4g} cycles per run<extra>" + name + "</extra>"}
             for k, (name, (_, _, x, y)) in enumerate(zip(names, parts))]
-    legend, extra = fs.legend_below(names, title=keys)
+    legend, extra = fs.legend_below(names, title=fs.esc(keys))
     layout = {"xaxis": {"title": {"text": "stress range S [Pa]"}, "showgrid": True, "zeroline": False},
               "yaxis": {"title": {"text": "cycles per run with range ≥ S"}, "type": "log", "showgrid": True,
                         "exponentformat": "power"},
               "legend": legend, "margin": {"l": 70, "r": 20, "t": 50, "b": 55 + extra}}
-    return fs.figure(data, layout, title=f"Rainflow spectrum: {result.attrs.get('channel', '')}", height=400 + extra)
+    return fs.figure(data, layout, title=f"Rainflow spectrum: {fs.esc(result.attrs.get('channel', ''))}", height=400 + extra)
 
 
 def _damage_parts(per_group):
@@ -643,6 +644,7 @@ def spec_damage_by_group(per_group, channel: str = "") -> dict:
 
     parts, log = _damage_parts(per_group)
     keys, names = _group_names([p[0] for p in parts], [p[1].size for p in parts])
+    names = [fs.esc(n) for n in names]  # user text in plotly text fields (tick labels)
     # float64: a damage per run can lie below float32's range (1e-38) with a high S-N curve
     data = [{"type": "box", "orientation": "h", "x": fs.arr(d, "f8"), "name": name, "showlegend": False,
              "boxpoints": "all", "jitter": 0.5, "pointpos": 0.0, "marker": {"color": fs.COLORS[0], "size": 4, "opacity": 0.6},
@@ -651,10 +653,10 @@ def spec_damage_by_group(per_group, channel: str = "") -> dict:
             for name, (_, d, runs) in zip(names, parts)]
     layout = {"xaxis": {"title": {"text": "Miner damage per run [-]"}, "type": "log" if log else "linear", "showgrid": True,
                         "zeroline": False, "exponentformat": "power"},
-              "yaxis": {"title": {"text": keys or "group", "font": {"size": 10}, "standoff": 12}, "autorange": "reversed",
+              "yaxis": {"title": {"text": fs.esc(keys) or "group", "font": {"size": 10}, "standoff": 12}, "autorange": "reversed",
                         "automargin": True, "tickfont": {"size": 10}, "type": "category"},
               "showlegend": False}
-    return fs.figure(data, layout, title=f"Damage per run by group: {channel}", height=130 + 36 * max(1, len(parts)))
+    return fs.figure(data, layout, title=f"Damage per run by group: {fs.esc(channel)}", height=130 + 36 * max(1, len(parts)))
 
 
 def plot_range_mean(result: xr.Dataset, ax=None):

@@ -131,14 +131,12 @@ class FigureWriter:
         fetched JSON file, loads from a page opened as a local file; and the page itself stays
         small however many runs its figures draw."""
         from ..figspec import dumps
+        from ..folder import atomic_write
 
         path = self.out_dir / (self.path(name).stem + ".js")
         el = f"fig-{len(self.specs)}-{path.stem}"
         self.specs.append(name)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(f"stochvehFigure({dumps(el)},{dumps(spec)});\n")
-        os.replace(tmp, path)
+        atomic_write(path, f"stochvehFigure({dumps(el)},{dumps(spec)});\n", fsync=False)
         self.written.append(path)
         src = os.path.relpath(path, self.html_dir).replace(os.sep, "/")
         height = int(spec.get("layout", {}).get("height", 420))
@@ -401,6 +399,7 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         except SpecError as exc:
             parts.append(_note(f"{ch}: {exc}"))
             continue
+        res.attrs["units"] = str(ds[ch].attrs.get("units", ""))  # of the output: the Morris axes carry it
         if multi:
             parts.append(_grouped_table(res, ch, metric, method, measure, figs))
             continue
@@ -408,24 +407,28 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         factors = [str(f) for f in res["factor"].values]
         if method == "correlation":
             ms = [str(m) for m in res["measure"].values]
-            rows = [[f] + [_cell(res, m, f) for m in ms] for f in factors]
+            cells = [_cells(res, m) for m in ms]
+            rows = [[f] + [c[j] for c in cells] for j, f in enumerate(factors)]
             r2 = res["r2"].values
             parts.append(_table(["factor"] + [m.upper() for m in ms], rows))
             parts.append(f"<p>R² of the linear regression {_fmt(r2[ms.index('src')]) if 'src' in ms else '–'}, of the rank regression "
                          f"{_fmt(r2[ms.index('srrc')]) if 'srrc' in ms else '–'} (SRC/SRRC explain little when it is low; "
                          "'undefined' = a PCC of a factor without effect on an exact function of the others).</p>")
             if measure in ms:
-                parts.append(figs.save(sens.plot_tornado(res, measure), f"sensitivity_tornado_{ch}"))
+                parts.append(figs.figure(f"sensitivity_tornado_{ch}", spec=lambda r=res: sens.spec_tornado(r, measure),
+                                         png=lambda r=res: sens.plot_tornado(r, measure)))
         elif method == "sobol":
             rows = [[f, res["S1"].sel(factor=f).item(), res["S1_conf"].sel(factor=f).item(), res["ST"].sel(factor=f).item(),
                      res["ST_conf"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "S1", "± (S1)", "ST", "± (ST)"], rows))
-            parts.append(figs.save(sens.plot_sobol_bars(res), f"sensitivity_sobol_{ch}"))
+            parts.append(figs.figure(f"sensitivity_sobol_{ch}", spec=lambda r=res: sens.spec_sobol_bars(r),
+                                     png=lambda r=res: sens.plot_sobol_bars(r)))
         else:
             rows = [[f, res["mu_star"].sel(factor=f).item(), res["mu_star_conf"].sel(factor=f).item(), res["mu"].sel(factor=f).item(),
                      res["sigma"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "mu*", "± (mu*)", "mu", "sigma"], rows))
-            parts.append(figs.save(sens.plot_morris(res), f"sensitivity_morris_{ch}"))
+            parts.append(figs.figure(f"sensitivity_morris_{ch}", spec=lambda r=res: sens.spec_morris(r),
+                                     png=lambda r=res: sens.plot_morris(r)))
     if sub.get("time_resolved", True) and ds.sizes.get("time", 1) > 20:
         for ch in names:
             try:
@@ -435,19 +438,29 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                     index=measure if method == "correlation" else None, group=0 if multi else None,
                 )
                 parts.append(f"<h3>{html.escape(ch)}: time-resolved{' (' + html.escape(groups[0][0]) + ')' if multi else ''}</h3>")
-                parts.append(figs.save(sens.plot_sensitivity_heatmap(tr), f"sensitivity_time_{ch}"))
+                parts.append(figs.figure(f"sensitivity_time_{ch}", spec=lambda d=tr: sens.spec_sensitivity_heatmap(d),
+                                         png=lambda d=tr: sens.plot_sensitivity_heatmap(d)))
             except SpecError as exc:
                 parts.append(_note(f"{ch} (time-resolved): {exc}"))
     return {"title": "Sensitivity", "html": "".join(parts)}
 
 
-def _cell(res, m, f) -> str:
-    v = res["value"].sel(measure=m, factor=f).item()
+def _cell(v: float, lo: float, hi: float) -> str:
     if not np.isfinite(v):
         return "undefined"
-    lo = res["low"].sel(measure=m, factor=f).item()
-    hi = res["high"].sel(measure=m, factor=f).item()
     return f"{v:.3f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{v:.3f}"
+
+
+def _cells(res, m) -> list[str]:
+    """The table cells of measure ``m`` per factor: value [interval], or "undefined" (the arrays
+    taken once: a label lookup per cell was a tenth of a second per report)."""
+    v, lo, hi = (np.asarray(res[k].sel(measure=m).values, dtype=float) for k in ("value", "low", "high"))
+    return [_cell(a, b, c) for a, b, c in zip(v, lo, hi)]
+
+
+def _by_group(res, name: str) -> np.ndarray:
+    """``res[name]`` as a (group, factor) array."""
+    return np.asarray(res[name].transpose("group", "factor").values, dtype=float)
 
 
 def _grouped_table(res, ch, metric, method, measure, figs) -> str:
@@ -456,21 +469,25 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     factors = [str(f) for f in res["factor"].values]
     rows = []
     if method == "correlation":
-        for f in factors:
-            rows.append([f] + [_cell(res.isel(group=k), measure, f) for k in range(len(labels))])
+        one = res.sel(measure=measure)
+        v, lo, hi = (_by_group(one, k) for k in ("value", "low", "high"))
+        for j, f in enumerate(factors):
+            rows.append([f] + [_cell(v[k, j], lo[k, j], hi[k, j]) for k in range(len(labels))])
         if measure in ("src", "srrc"):
-            rows.append(["R²"] + [_fmt(float(res["r2"].isel(group=k).sel(measure=measure))) for k in range(len(labels))])
+            r2 = np.asarray(one["r2"].transpose("group").values, dtype=float)
+            rows.append(["R²"] + [_fmt(float(x)) for x in r2])
         title = measure.upper()
     elif method == "sobol":
-        for f in factors:
-            rows.append([f] + [f"S1 {res['S1'].isel(group=k).sel(factor=f).item():.3f}, ST {res['ST'].isel(group=k).sel(factor=f).item():.3f}"
-                               for k in range(len(labels))])
+        s1, st = _by_group(res, "S1"), _by_group(res, "ST")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"S1 {s1[k, j]:.3f}, ST {st[k, j]:.3f}" for k in range(len(labels))])
         title = "Sobol' S1, ST"
     else:
-        for f in factors:
-            rows.append([f] + [f"{res['mu_star'].isel(group=k).sel(factor=f).item():.4g}" for k in range(len(labels))])
+        mu = _by_group(res, "mu_star")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"{mu[k, j]:.4g}" for k in range(len(labels))])
         title = "Morris mu*"
-    rows.append(["runs"] + [str(int(res["n_runs"].isel(group=k))) for k in range(len(labels))])
+    rows.append(["runs"] + [str(int(n)) for n in res["n_runs"].transpose("group").values])
     out = f"<h3>{html.escape(ch)} {html.escape(metric)}: {html.escape(title)} by group</h3>"
     out += _table(["factor"] + labels, rows)
     first = res.isel(group=0)
@@ -478,11 +495,12 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     first.attrs["channel"] = f"{ch} ({labels[0]})"
     first.attrs["n"] = int(res["n_runs"].isel(group=0))
     if method == "correlation":
-        out += figs.save(sens.plot_tornado(first, measure), f"sensitivity_tornado_{ch}")
+        out += figs.figure(f"sensitivity_tornado_{ch}", spec=lambda: sens.spec_tornado(first, measure),
+                           png=lambda: sens.plot_tornado(first, measure))
     elif method == "sobol":
-        out += figs.save(sens.plot_sobol_bars(first), f"sensitivity_sobol_{ch}")
+        out += figs.figure(f"sensitivity_sobol_{ch}", spec=lambda: sens.spec_sobol_bars(first), png=lambda: sens.plot_sobol_bars(first))
     else:
-        out += figs.save(sens.plot_morris(first), f"sensitivity_morris_{ch}")
+        out += figs.figure(f"sensitivity_morris_{ch}", spec=lambda: sens.spec_morris(first), png=lambda: sens.plot_morris(first))
     return out
 
 
@@ -565,11 +583,9 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
             row += [float("nan"), "–", "–"]
         rows.append(row)
         if first:
-            units = ds[ch].attrs.get("units", "")
-            ax = rel.plot_exceedance(y.values, fit, u, label=f"{ch} {metric}", units=units)
-            if multi:
-                ax.set_title(f"{ch}: {label}", fontsize=8)
-            parts.append(figs.save(ax, f"reliability_{ch}"))
+            kw = {"label": f"{ch} {metric}", "units": str(ds[ch].attrs.get("units", "")), "title": f"{ch}: {label}" if multi else ""}
+            parts.append(figs.figure(f"reliability_{ch}", spec=lambda v=y.values, f=fit, u=u, kw=kw: rel.spec_exceedance(v, f, u, **kw),
+                                     png=lambda v=y.values, f=fit, u=u, kw=kw: _exceedance_png(v, f, u, **kw)))
     if warnings:
         parts.insert(1, _note(f"The {extreme.upper()} tail model fits poorly (Anderson-Darling bootstrap p < 0.05) for "
                               f"{len(warnings)} of {len(rows)} estimates ({', '.join(warnings[:6])}{', ...' if len(warnings) > 6 else ''}): "
@@ -578,6 +594,14 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         parts.insert(1, _table(["channel", "threshold", "runs", "excluded", "exceed", "p = k/n", "Wilson", "Clopper-Pearson",
                                 f"p ({extreme})", "tail-model interval", "fit p (A-D)"], rows))
     return {"title": "Reliability", "html": "".join(parts)}
+
+
+def _exceedance_png(values, fit, u, *, label, units, title):
+    """The reliability section's exceedance PNG (:func:`rel.plot_exceedance`, titled by group)."""
+    ax = rel.plot_exceedance(values, fit, u, label=label, units=units)
+    if title:
+        ax.set_title(title, fontsize=8)
+    return ax
 
 
 def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: dict | None = None) -> dict | None:
