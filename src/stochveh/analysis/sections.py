@@ -131,14 +131,12 @@ class FigureWriter:
         fetched JSON file, loads from a page opened as a local file; and the page itself stays
         small however many runs its figures draw."""
         from ..figspec import dumps
+        from ..folder import atomic_write
 
         path = self.out_dir / (self.path(name).stem + ".js")
         el = f"fig-{len(self.specs)}-{path.stem}"
         self.specs.append(name)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        with open(tmp, "w", encoding="utf-8") as fh:
-            fh.write(f"stochvehFigure({dumps(el)},{dumps(spec)});\n")
-        os.replace(tmp, path)
+        atomic_write(path, f"stochvehFigure({dumps(el)},{dumps(spec)});\n", fsync=False)
         self.written.append(path)
         src = os.path.relpath(path, self.html_dir).replace(os.sep, "/")
         height = int(spec.get("layout", {}).get("height", 420))
@@ -357,8 +355,10 @@ def fatigue_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: dict |
                 float(np.percentile(sub_res["del"].values, 95)), 1.0 / float(np.max(dg)) if np.max(dg) > 0 else float("inf"),
             ])
         parts.append(f"<h3>{html.escape(ch)}</h3><p>{html.escape(res.attrs['excluded'])}.</p>")
-        parts.append(figs.save(fat.plot_cycle_spectra(ds, res, per_group), f"fatigue_cycles_{ch}"))
-        parts.append(figs.save(fat.plot_damage_by_group(per_group, channel=ch), f"fatigue_damage_{ch}"))
+        parts.append(figs.figure(f"fatigue_cycles_{ch}", spec=lambda: fat.spec_cycle_spectra(ds, res, per_group),
+                                 png=lambda: fat.plot_cycle_spectra(ds, res, per_group)))
+        parts.append(figs.figure(f"fatigue_damage_{ch}", spec=lambda: fat.spec_damage_by_group(per_group, channel=ch),
+                                 png=lambda: fat.plot_damage_by_group(per_group, channel=ch)))
     if rows:
         parts.insert(2 if placeholder else 1, _table(
             ["channel", "transfer", "runs", "cycles (median)", "damage median", "damage mean", "damage max",
@@ -399,6 +399,7 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         except SpecError as exc:
             parts.append(_note(f"{ch}: {exc}"))
             continue
+        res.attrs["units"] = str(ds[ch].attrs.get("units", ""))  # of the output: the Morris axes carry it
         if multi:
             parts.append(_grouped_table(res, ch, metric, method, measure, figs))
             continue
@@ -406,24 +407,28 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         factors = [str(f) for f in res["factor"].values]
         if method == "correlation":
             ms = [str(m) for m in res["measure"].values]
-            rows = [[f] + [_cell(res, m, f) for m in ms] for f in factors]
+            cells = [_cells(res, m) for m in ms]
+            rows = [[f] + [c[j] for c in cells] for j, f in enumerate(factors)]
             r2 = res["r2"].values
             parts.append(_table(["factor"] + [m.upper() for m in ms], rows))
             parts.append(f"<p>R² of the linear regression {_fmt(r2[ms.index('src')]) if 'src' in ms else '–'}, of the rank regression "
                          f"{_fmt(r2[ms.index('srrc')]) if 'srrc' in ms else '–'} (SRC/SRRC explain little when it is low; "
                          "'undefined' = a PCC of a factor without effect on an exact function of the others).</p>")
             if measure in ms:
-                parts.append(figs.save(sens.plot_tornado(res, measure), f"sensitivity_tornado_{ch}"))
+                parts.append(figs.figure(f"sensitivity_tornado_{ch}", spec=lambda r=res: sens.spec_tornado(r, measure),
+                                         png=lambda r=res: sens.plot_tornado(r, measure)))
         elif method == "sobol":
             rows = [[f, res["S1"].sel(factor=f).item(), res["S1_conf"].sel(factor=f).item(), res["ST"].sel(factor=f).item(),
                      res["ST_conf"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "S1", "± (S1)", "ST", "± (ST)"], rows))
-            parts.append(figs.save(sens.plot_sobol_bars(res), f"sensitivity_sobol_{ch}"))
+            parts.append(figs.figure(f"sensitivity_sobol_{ch}", spec=lambda r=res: sens.spec_sobol_bars(r),
+                                     png=lambda r=res: sens.plot_sobol_bars(r)))
         else:
             rows = [[f, res["mu_star"].sel(factor=f).item(), res["mu_star_conf"].sel(factor=f).item(), res["mu"].sel(factor=f).item(),
                      res["sigma"].sel(factor=f).item()] for f in factors]
             parts.append(_table(["factor", "mu*", "± (mu*)", "mu", "sigma"], rows))
-            parts.append(figs.save(sens.plot_morris(res), f"sensitivity_morris_{ch}"))
+            parts.append(figs.figure(f"sensitivity_morris_{ch}", spec=lambda r=res: sens.spec_morris(r),
+                                     png=lambda r=res: sens.plot_morris(r)))
     if sub.get("time_resolved", True) and ds.sizes.get("time", 1) > 20:
         for ch in names:
             try:
@@ -433,22 +438,29 @@ def sensitivity_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                     index=measure if method == "correlation" else None, group=0 if multi else None,
                 )
                 parts.append(f"<h3>{html.escape(ch)}: time-resolved{' (' + html.escape(groups[0][0]) + ')' if multi else ''}</h3>")
-                parts.append(figs.save(sens.plot_sensitivity_heatmap(tr), f"sensitivity_time_{ch}"))
+                parts.append(figs.figure(f"sensitivity_time_{ch}", spec=lambda d=tr: sens.spec_sensitivity_heatmap(d),
+                                         png=lambda d=tr: sens.plot_sensitivity_heatmap(d)))
             except SpecError as exc:
                 parts.append(_note(f"{ch} (time-resolved): {exc}"))
     return {"title": "Sensitivity", "html": "".join(parts)}
 
 
-def _cell(res, m, f) -> str:
-    return _cell_text(res["value"].sel(measure=m, factor=f).item(), res["low"].sel(measure=m, factor=f).item(),
-                      res["high"].sel(measure=m, factor=f).item())
-
-
-def _cell_text(v, lo, hi) -> str:
-    v, lo, hi = float(v), float(lo), float(hi)
+def _cell(v: float, lo: float, hi: float) -> str:
     if not np.isfinite(v):
         return "undefined"
     return f"{v:.3f} [{lo:.2f}, {hi:.2f}]" if np.isfinite(lo) else f"{v:.3f}"
+
+
+def _cells(res, m) -> list[str]:
+    """The table cells of measure ``m`` per factor: value [interval], or "undefined" (the arrays
+    taken once: a label lookup per cell was a tenth of a second per report)."""
+    v, lo, hi = (np.asarray(res[k].sel(measure=m).values, dtype=float) for k in ("value", "low", "high"))
+    return [_cell(a, b, c) for a, b, c in zip(v, lo, hi)]
+
+
+def _by_group(res, name: str) -> np.ndarray:
+    """``res[name]`` as a (group, factor) array."""
+    return np.asarray(res[name].transpose("group", "factor").values, dtype=float)
 
 
 def _grouped_table(res, ch, metric, method, measure, figs) -> str:
@@ -456,26 +468,26 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     labels = [str(g) for g in res["group"].values]
     factors = [str(f) for f in res["factor"].values]
     rows = []
-    if method == "correlation":  # plain arrays (group, measure, factor): no xarray selection per cell
-        mi = [str(x) for x in res["measure"].values].index(measure)
-        val, low, high = (np.asarray(res[k].values)[:, mi, :] for k in ("value", "low", "high"))
+    if method == "correlation":
+        one = res.sel(measure=measure)
+        v, lo, hi = (_by_group(one, k) for k in ("value", "low", "high"))
         for j, f in enumerate(factors):
-            rows.append([f] + [_cell_text(val[k, j], low[k, j], high[k, j]) for k in range(len(labels))])
+            rows.append([f] + [_cell(v[k, j], lo[k, j], hi[k, j]) for k in range(len(labels))])
         if measure in ("src", "srrc"):
-            r2 = np.asarray(res["r2"].values)[:, mi]
-            rows.append(["R²"] + [_fmt(float(r2[k])) for k in range(len(labels))])
+            r2 = np.asarray(one["r2"].transpose("group").values, dtype=float)
+            rows.append(["R²"] + [_fmt(float(x)) for x in r2])
         title = measure.upper()
     elif method == "sobol":
-        for f in factors:
-            rows.append([f] + [f"S1 {res['S1'].isel(group=k).sel(factor=f).item():.3f}, ST {res['ST'].isel(group=k).sel(factor=f).item():.3f}"
-                               for k in range(len(labels))])
+        s1, st = _by_group(res, "S1"), _by_group(res, "ST")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"S1 {s1[k, j]:.3f}, ST {st[k, j]:.3f}" for k in range(len(labels))])
         title = "Sobol' S1, ST"
     else:
-        for f in factors:
-            rows.append([f] + [f"{res['mu_star'].isel(group=k).sel(factor=f).item():.4g}" for k in range(len(labels))])
+        mu = _by_group(res, "mu_star")
+        for j, f in enumerate(factors):
+            rows.append([f] + [f"{mu[k, j]:.4g}" for k in range(len(labels))])
         title = "Morris mu*"
-    n_runs = np.asarray(res["n_runs"].values)
-    rows.append(["runs"] + [str(int(n_runs[k])) for k in range(len(labels))])
+    rows.append(["runs"] + [str(int(n)) for n in res["n_runs"].transpose("group").values])
     out = f"<h3>{html.escape(ch)} {html.escape(metric)}: {html.escape(title)} by group</h3>"
     out += _table(["factor"] + labels, rows)
     first = res.isel(group=0)
@@ -483,11 +495,12 @@ def _grouped_table(res, ch, metric, method, measure, figs) -> str:
     first.attrs["channel"] = f"{ch} ({labels[0]})"
     first.attrs["n"] = int(res["n_runs"].isel(group=0))
     if method == "correlation":
-        out += figs.save(sens.plot_tornado(first, measure), f"sensitivity_tornado_{ch}")
+        out += figs.figure(f"sensitivity_tornado_{ch}", spec=lambda: sens.spec_tornado(first, measure),
+                           png=lambda: sens.plot_tornado(first, measure))
     elif method == "sobol":
-        out += figs.save(sens.plot_sobol_bars(first), f"sensitivity_sobol_{ch}")
+        out += figs.figure(f"sensitivity_sobol_{ch}", spec=lambda: sens.spec_sobol_bars(first), png=lambda: sens.plot_sobol_bars(first))
     else:
-        out += figs.save(sens.plot_morris(first), f"sensitivity_morris_{ch}")
+        out += figs.figure(f"sensitivity_morris_{ch}", spec=lambda: sens.spec_morris(first), png=lambda: sens.plot_morris(first))
     return out
 
 
@@ -570,11 +583,9 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
             row += [float("nan"), "–", "–"]
         rows.append(row)
         if first:
-            units = ds[ch].attrs.get("units", "")
-            ax = rel.plot_exceedance(y.values, fit, u, label=f"{ch} {metric}", units=units)
-            if multi:
-                ax.set_title(f"{ch}: {label}", fontsize=8)
-            parts.append(figs.save(ax, f"reliability_{ch}"))
+            kw = {"label": f"{ch} {metric}", "units": str(ds[ch].attrs.get("units", "")), "title": f"{ch}: {label}" if multi else ""}
+            parts.append(figs.figure(f"reliability_{ch}", spec=lambda v=y.values, f=fit, u=u, kw=kw: rel.spec_exceedance(v, f, u, **kw),
+                                     png=lambda v=y.values, f=fit, u=u, kw=kw: _exceedance_png(v, f, u, **kw)))
     if warnings:
         parts.insert(1, _note(f"The {extreme.upper()} tail model fits poorly (Anderson-Darling bootstrap p < 0.05) for "
                               f"{len(warnings)} of {len(rows)} estimates ({', '.join(warnings[:6])}{', ...' if len(warnings) > 6 else ''}): "
@@ -583,6 +594,14 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
         parts.insert(1, _table(["channel", "threshold", "runs", "excluded", "exceed", "p = k/n", "Wilson", "Clopper-Pearson",
                                 f"p ({extreme})", "tail-model interval", "fit p (A-D)"], rows))
     return {"title": "Reliability", "html": "".join(parts)}
+
+
+def _exceedance_png(values, fit, u, *, label, units, title):
+    """The reliability section's exceedance PNG (:func:`rel.plot_exceedance`, titled by group)."""
+    ax = rel.plot_exceedance(values, fit, u, label=label, units=units)
+    if title:
+        ax.set_title(title, fontsize=8)
+    return ax
 
 
 def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: dict | None = None) -> dict | None:
@@ -642,9 +661,7 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                 rows.append([label, other, str(ch), float(r["mean_a"]), float(r["mean_b"]), f"{100.0 * float(r['rel_change_mean']):+.1f} %",
                              float(r["ks_p"]), float(r["mw_p"]), dr])
             if not img and names:
-                ax = cmp.plot_overlaid_envelopes(ds_a, ds_b, names[0], labels=(pops[0], other))
-                ax.set_title(f"{names[0]}: {pops[0]} vs {other} ({label})", fontsize=9)
-                img = figs.save(ax, f"compare_{names[0]}")
+                img = _compare_figure(figs, ds_a, ds_b, str(names[0]), (pops[0], other), label, metric)
     text = (f"<p>Each population is compared with <code>{html.escape(pops[0])}</code> within each grid cell, on the per-run "
             f"<code>{html.escape(str(metric))}</code> (nominal runs left out): relative change of the mean, two-sided KS and "
             "Mann-Whitney p-values (read them with a multiple-comparison correction), and the ratio of mean fatigue damage "
@@ -654,7 +671,28 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
     return {"title": "Populations compared", "html": text + table + img}
 
 
-def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict | None = None) -> list[dict]:
+def _compare_figure(figs: FigureWriter, ds_a: xr.Dataset, ds_b: xr.Dataset, ch: str, labels: tuple, cell: str, metric) -> str:
+    """The populations' figure of ``ch`` in one cell: the overlaid envelopes over time, or for
+    one sample per run (a python-template study) the empirical CDFs of the per-run value."""
+    from . import compare as cmp
+
+    if ds_a.sizes.get("time", 1) > 1:
+        title = f"{ch}: {labels[0]} vs {labels[1]} ({cell})"
+        return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title),
+                           png=lambda: cmp.plot_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title))
+    (ya, _), (yb, _) = rel.run_metric(ds_a, ch, metric), rel.run_metric(ds_b, ch, metric)
+    units = ds_a[ch].attrs.get("units", "")
+    xlabel = f"{ch} ({ya.attrs.get('metric', metric)})" + (f" [{units}]" if units else "")
+    title = f"{ch}: {labels[0]} vs {labels[1]} ({cell}), empirical CDFs"
+    return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_metric_distributions(ya.values, yb.values, labels, xlabel, title),
+                       png=lambda: cmp.plot_metric_distributions(ya.values, yb.values, labels, xlabel=xlabel, title=title))
+
+
+SECTIONS = ("fatigue", "sensitivity", "reliability", "compare")
+
+
+def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict | None = None,
+                    only: tuple[str, ...] | None = None) -> list[dict]:
     """Fatigue, sensitivity and reliability sections: ``[{"title": str, "html": str}, ...]``.
 
     Figures are written as PNG into ``out_dir`` (or through the given :class:`FigureWriter`,
@@ -662,7 +700,8 @@ def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict |
     ``config["html_dir"]`` (default: the parent of ``out_dir``, as for ``report/figures`` under
     ``report/index.html``). ``config`` is the study's ``[analysis]`` table (module docstring);
     unknown keys raise :class:`SpecError`. Per-channel results (fatigue passes) are computed
-    once and shared by the sections.
+    once and shared by the sections. ``only`` (names from :data:`SECTIONS`) computes just those
+    (the report computes them in two processes); each section dict carries its ``"key"``.
     """
     cfg = _check_keys(config or {}, _TOP, "")
     own = not isinstance(out_dir, FigureWriter)
@@ -670,10 +709,13 @@ def report_sections(ds: xr.Dataset, out_dir: Path | FigureWriter, config: dict |
     cache: dict = {}
     out = []
     try:
-        for fn in (fatigue_section, sensitivity_section, reliability_section, populations_section):
+        fns = dict(zip(SECTIONS, (fatigue_section, sensitivity_section, reliability_section, populations_section)))
+        for key, fn in fns.items():
+            if only is not None and key not in only:
+                continue
             sec = fn(ds, figs, cfg, cache)
             if sec is not None:
-                out.append(sec)
+                out.append({**sec, "key": key})
     finally:
         if own:
             figs.close()
