@@ -217,6 +217,22 @@ def rainflow_cycles(x, *, repeating: bool = False, engine: str = "kernel") -> Cy
     )
 
 
+def _binned(which: np.ndarray, n: int, x: np.ndarray, x_edges: np.ndarray, y: np.ndarray, y_edges: np.ndarray,
+            w: np.ndarray) -> np.ndarray:
+    """Sums of ``w`` per (``which``, x bin, y bin): an (n, len(x_edges) - 1, len(y_edges) - 1)
+    array, each layer the ``np.histogram2d`` of that run's cycles (the same bins: right-open,
+    the last edge closed, values outside dropped)."""
+    def index(v, edges):
+        i = np.searchsorted(edges, v, side="right")
+        i[v == edges[-1]] -= 1  # the last bin includes its right edge
+        return i
+
+    nx, ny = x_edges.size + 1, y_edges.size + 1  # with an outlier bin on either side
+    flat = (which * nx + index(x, x_edges)) * ny + index(y, y_edges)
+    hist = np.bincount(flat, weights=w, minlength=n * nx * ny).reshape(n, nx, ny)
+    return hist[:, 1:-1, 1:-1]
+
+
 def range_mean_matrix(cycles: Cycles, range_edges, mean_edges) -> np.ndarray:
     """Cycle counts binned by range (rows) and mean (columns): a ``(len(range_edges)-1,
     len(mean_edges)-1)`` array whose entries sum to the counted cycles inside the edges."""
@@ -415,7 +431,10 @@ def fatigue_ensemble(
     sel = valid_runs(ds, channel, runs_subset=runs_subset)
     if sel.n_used == 0:
         raise SpecError("<dataset>", channel, "at least one completed run with finite values", sel.summary())
-    da = ds[channel].sel(run=sel.used).transpose("run", "time")
+    da = ds[channel]
+    if da.dims != ("run", "time"):
+        da = da.transpose("run", "time")
+    rows = np.flatnonzero(np.isin(np.asarray(ds["run"].values), sel.used))  # the used runs' rows, in run order
     time = np.asarray(ds["time"].values, dtype=float)
     if n_eq is None:
         if duration is None:
@@ -428,7 +447,7 @@ def fatigue_ensemble(
         n_eq = eq_frequency * float(duration)
     elif not (isinstance(n_eq, (int, float)) and math.isfinite(n_eq) and n_eq > 0):
         raise SpecError("<analysis>", "n_eq", "a positive number of equivalent cycles", n_eq)
-    block = np.asarray(da.values, dtype=float)
+    block = np.asarray(np.asarray(da.values)[rows], dtype=float)
     stress = [apply_transfer(block[i], transfer) for i in range(sel.n_used)]
     lo = min(float(s.min()) for s in stress)
     hi = max(float(s.max()) for s in stress)
@@ -450,8 +469,7 @@ def fatigue_ensemble(
     # every run's range-mean matrix in one histogram over (run, range, mean): the same bins as
     # range_mean_matrix per run, and counts are multiples of 1/2, so every sum is exact
     which, rr, mm, cc = (np.concatenate([p[k] for p in parts]) for k in range(4))
-    per_run, _ = np.histogramdd(np.column_stack([which, rr, mm]), weights=cc,
-                                bins=[np.arange(sel.n_used + 1) - 0.5, r_edges, m_edges])
+    per_run = _binned(which.astype(np.intp), sel.n_used, rr, r_edges, mm, m_edges, cc)
     matrix = per_run.sum(axis=0)
     counts = per_run.sum(axis=2)
     units = ds[channel].attrs.get("units", "")
