@@ -32,23 +32,24 @@ def ensemble_stats(ds: xr.Dataset, channel: str, percentiles: Sequence[float] = 
     idx = valid_runs(ds, channel) if runs is None else np.asarray(runs)
     n_total = int(ds.sizes["run"])
     x = np.asarray(ds[channel].values)[idx]
-    out = xr.Dataset(coords={"time": ds["time"].values})
+    cols: dict[str, tuple] = {}  # one Dataset built at the end (adding variables one by one costs more than the statistics)
     if x.shape[0] == 0:
         nan = np.full(ds.sizes["time"], np.nan)
         for k in ("min", "max", "mean", "std"):
-            out[k] = ("time", nan)
+            cols[k] = ("time", nan)
         for q in percentiles:
-            out[_pname(q)] = ("time", nan)
+            cols[_pname(q)] = ("time", nan)
     else:
-        out["min"] = ("time", x.min(axis=0))
-        out["max"] = ("time", x.max(axis=0))
-        out["mean"] = ("time", x.mean(axis=0))
-        out["std"] = ("time", x.std(axis=0, ddof=1) if x.shape[0] > 1 else np.zeros(x.shape[1]))
+        cols["min"] = ("time", x.min(axis=0))
+        cols["max"] = ("time", x.max(axis=0))
+        cols["mean"] = ("time", x.mean(axis=0))
+        cols["std"] = ("time", x.std(axis=0, ddof=1) if x.shape[0] > 1 else np.zeros(x.shape[1]))
         if len(percentiles):  # the runs sorted once per time sample, then every percentile (the same values,
             # 1.4-20 x faster than partitioning the unsorted runs: a percentile only reads order statistics)
             qs = np.percentile(np.sort(x, axis=0), [float(q) for q in percentiles], axis=0, overwrite_input=True)
             for q, v in zip(percentiles, qs):
-                out[_pname(q)] = ("time", v)
+                cols[_pname(q)] = ("time", v)
+    out = xr.Dataset(cols, coords={"time": ds["time"].values})
     out.attrs.update({"channel": channel, "units": ds[channel].attrs.get("units", ""),
                       "n_runs": int(idx.size), "n_excluded": n_total - int(idx.size)})
     return out
