@@ -33,14 +33,17 @@ class Registry(Generic[T]):
         imported, once, before the first lookup (:meth:`load_plugins`)."""
         self._plugins.extend(m for m in modules if m not in self._plugins)
 
-    def load_plugins(self) -> None:
-        """Import the declared plug-in modules not yet imported (re-entrant: a plug-in that looks
-        up the registry while it loads sees what is registered so far)."""
+    def load_plugins(self, until: str | None = None) -> None:
+        """Import the declared plug-in modules not yet imported, in their declared order; with
+        ``until``, stop as soon as that name is registered (a lookup imports only the plug-ins up
+        to the one that provides it: a quarter-car report does not compile the tracked and wheeled
+        kernels' modules). Re-entrant: a plug-in that looks up the registry while it loads sees
+        what is registered so far."""
         if self._loading:
             return
         self._loading = True
         try:
-            while self._plugins:
+            while self._plugins and (until is None or until not in self._items):
                 importlib.import_module(self._plugins[0])
                 self._plugins.pop(0)
         finally:
@@ -61,7 +64,7 @@ class Registry(Generic[T]):
         return self.register(name, doc)(obj)
 
     def get(self, name: str) -> T:
-        self.load_plugins()
+        self.load_plugins(until=name)
         try:
             return self._items[name]
         except KeyError:
@@ -70,7 +73,7 @@ class Registry(Generic[T]):
             ) from None
 
     def __contains__(self, name: object) -> bool:
-        self.load_plugins()
+        self.load_plugins(until=name if isinstance(name, str) else None)
         return name in self._items
 
     def __iter__(self) -> Iterator[str]:

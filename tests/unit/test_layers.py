@@ -107,8 +107,9 @@ def test_registry_imports_declared_plugins_on_first_lookup(tmp_path, monkeypatch
     reg.add_plugins("stochveh_test_plugin_a")
     assert "a" in reg and reg.get("a") == 1 and reg.doc("a") == "first" and reg.names() == ["a"]
     reg.add_plugins("no_such_module_stochveh")
+    assert reg.get("a") == 1  # a lookup imports plug-ins only up to the one that provides the name
     with pytest.raises(ModuleNotFoundError):
-        reg.names()
+        reg.names()  # the full list imports every plug-in
 
 
 def test_builtin_kinds_and_templates_are_found_without_importing_them():
