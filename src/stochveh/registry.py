@@ -34,11 +34,11 @@ class Registry(Generic[T]):
         self._plugins.extend(m for m in modules if m not in self._plugins)
 
     def load_plugins(self, until: str | None = None) -> None:
-        """Import the declared plug-in modules not yet imported, in order (re-entrant: a plug-in
-        that looks up the registry while it loads sees what is registered so far). ``until``: stop
-        as soon as that name is registered (a lookup by name imports only the modules up to the
-        one that registers it: a report of a quarter-car study does not import the tracked and
-        wheeled vehicles); listing the names imports them all."""
+        """Import the declared plug-in modules not yet imported, in their declared order; with
+        ``until``, stop as soon as that name is registered (a lookup imports only the plug-ins up
+        to the one that provides it: a quarter-car report does not compile the tracked and wheeled
+        kernels' modules). Re-entrant: a plug-in that looks up the registry while it loads sees
+        what is registered so far."""
         if self._loading:
             return
         self._loading = True
@@ -64,8 +64,7 @@ class Registry(Generic[T]):
         return self.register(name, doc)(obj)
 
     def get(self, name: str) -> T:
-        if name not in self._items:
-            self.load_plugins(until=name)
+        self.load_plugins(until=name)
         try:
             return self._items[name]
         except KeyError:
@@ -74,7 +73,7 @@ class Registry(Generic[T]):
             ) from None
 
     def __contains__(self, name: object) -> bool:
-        self.load_plugins()
+        self.load_plugins(until=name if isinstance(name, str) else None)
         return name in self._items
 
     def __iter__(self) -> Iterator[str]:
