@@ -85,8 +85,14 @@ def measure(label: str, study: Path, out: Path) -> dict:
     cpu["runs"] = float(con.execute("SELECT SUM(wall) FROM runs WHERE status = 'done'").fetchone()[0] or 0.0)
     con.close()
     (out / "report" / ".report_key").unlink(missing_ok=True)
-    t0 = time.perf_counter()
     import resource
+
+    from stochveh.results.store import chunk_codec, open_study
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    open_study(out)  # the store read alone: every done run's chunk decoded and checked
+    read = (time.perf_counter() - t0, time.process_time() - c0)
+    t0 = time.perf_counter()
 
     from stochveh.report.html import write_report
 
@@ -97,7 +103,8 @@ def measure(label: str, study: Path, out: Path) -> dict:
     return {"label": label, "sim": sim, "executed": executed, "report": rep, "report_inproc": inproc, "cpu": cpu,
             "load": (load0, os.getloadavg()[0]),
             "cpu_main": ru1.ru_utime - ru0.ru_utime, "cpu_workers": rc1.ru_utime - rc0.ru_utime, "noop": noop,
-            "store_mb": _size(out / "results.zarr"), "runs": int(m.group(1)) if m else -1}
+            "store_mb": _size(out / "results.zarr"), "runs": int(m.group(1)) if m else -1,
+            "codec": chunk_codec(out / "results.zarr") or "?", "read": read}
 
 
 def main() -> None:
@@ -122,7 +129,8 @@ def main() -> None:
           "CPU times are less sensitive to the load than wall times)")
     for r in results:
         c = r["cpu"]
-        print(f"\n{r['label']}: {r['runs']} runs, store {r['store_mb']:.0f} MB, load average {r['load'][0]:.1f} -> {r['load'][1]:.1f}")
+        print(f"\n{r['label']}: {r['runs']} runs, store {r['store_mb']:.0f} MB ({r['codec']}), load average {r['load'][0]:.1f} -> {r['load'][1]:.1f}")
+        print(f"  store read   open_study (decode + crc32)  {r['read'][0]:7.2f} s wall {r['read'][1]:7.2f} s CPU (in-process, after imports)")
         print(f"  simulation   `stochveh run --no-report` {r['sim']:7.2f} s wall  (runs executed in {r['executed']:.2f} s; "
               f"the runs' own times sum to {c['runs']:.2f} s; coordinator CPU {c['sim']:.2f} s, the forkserver run workers' CPU is not seen here)")
         print(f"  report       `stochveh report`          {r['report']:7.2f} s wall {c['report']:7.2f} s CPU  "
