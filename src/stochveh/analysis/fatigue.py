@@ -60,8 +60,6 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from numba import njit
-
 from ..errors import SpecError
 from .reliability import RunSelection, finite_values, new_axes, valid_runs
 
@@ -119,8 +117,22 @@ def reversals(x) -> tuple[np.ndarray, np.ndarray]:
     return idx[sel], v[sel]
 
 
-@njit(cache=True)
-def _rainflow_kernel(v):  # pragma: no cover - compiled
+_COMPILED = None
+
+
+def _rainflow_kernel(v):
+    """:func:`_rainflow_counts` compiled by numba (``@njit(cache=True)``) on the first call: numba is
+    imported only when a history is counted (0.15-0.35 s that a report whose fatigue pass runs in
+    another process, or a study without histories, does not pay)."""
+    global _COMPILED
+    if _COMPILED is None:
+        from numba import njit
+
+        _COMPILED = njit(cache=True)(_rainflow_counts)
+    return _COMPILED(v)
+
+
+def _rainflow_counts(v):  # pragma: no cover - compiled
     """ASTM E1049-85 §5.4.4 three-point rule on the reversal values ``v``.
 
     Returns ``(range, mean, count, start, end, n)``: the first ``n`` entries are the cycles in
