@@ -291,8 +291,8 @@ class _Analysis:
                 _FORKED["ds"] = ds
                 self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
                 self.future = self.pool.submit(_forked_sections, cfg, str(writer.out_dir), str(writer.html_dir),
-                                               writer.mode, ("fatigue", "reliability"))
-                self.here = ("sensitivity", "compare")
+                                               writer.mode, ("fatigue", "reliability", "compare"))
+                self.here = ("sensitivity",)  # the comparison's damage ratios reuse the fork's fatigue pass
             except (OSError, ValueError, ImportError):
                 self.pool = self.future = None
             finally:
