@@ -143,3 +143,48 @@ def test_detrended_single_segment_kernel_is_the_expected_estimate():
     assert np.mean(est[sel] / pred[sel]) == pytest.approx(1.0, abs=0.04)
     # the lowest bin is where the line fit takes power (the kernel without it is 17 % high there)
     assert est[0] / pred[0] == pytest.approx(1.0, abs=0.08)
+
+
+def test_enveloped_record_kernels_are_the_expected_estimates():
+    """The road a(s) y(s) detrended as one record, as the estimator sees a synthesised road:
+    the mean of many random-phase records' Welch estimates is K S and their 1 m sections' mean
+    squares about the section mean are G S (:func:`section_kernel`), the envelope applied before
+    the line fit (applied after it, as the Welch kernel did before, the quiet first section's
+    expected mean square is 17 % low)."""
+    from scipy.signal import get_window
+
+    from stochveh.terrain.road.like import section_kernel
+
+    rng = np.random.default_rng(11)
+    du, nper = 0.01, 1000
+    rec = nper + 1
+    m = 2048
+    t = np.arange(rec) * du
+    nu = np.arange(1, m // 2 + 1) / (m * du)
+    s_nu = np.where((nu > 0.05) & (nu < 5.0), nu**-2.0, 0.0)
+    env = 0.3 + 1.2 * (t > 6.5) + 0.4 * np.sin(np.pi * t / 10.0)  # a rough end and a slow swell
+    n = np.fft.rfftfreq(nper, du)[1:]
+    bounds = np.arange(11) * 1.0
+    kern = welch_kernel(n, nu, nper, du, env, record=rec)
+    g = section_kernel(nu, du, rec, bounds, env)
+    w = get_window("hann", nper)
+    dnu = nu[1] - nu[0]
+    masks = [(t >= a - 1e-9) & (t <= b + 1e-9) for a, b in zip(bounds[:-1], bounds[1:])]
+    est, ms = np.zeros(n.size), np.zeros(len(masks))
+    reps = 1000
+    coef = np.concatenate(([0.0], np.sqrt(2 * s_nu * dnu) * (m / 2.0)))
+    for _ in range(reps):
+        x = env * np.fft.irfft(coef * np.exp(2j * np.pi * rng.uniform(size=coef.size)), n=m)[:rec]
+        x -= np.polyval(np.polyfit(t, x, 1), t)
+        seg = x[:nper] - x[:nper].mean()
+        est += 2 * du * np.abs(np.fft.rfft(seg * w)[1:]) ** 2 / np.sum(w**2)
+        ms += [np.mean((x[sel] - x[sel].mean()) ** 2) for sel in masks]
+    est /= reps
+    ms /= reps
+    sel = slice(0, 30)
+    assert np.mean(est[sel] / (kern @ s_nu)[sel]) == pytest.approx(1.0, abs=0.04)
+    # a section's mean square scatters by ~40 % between records: ~1.3 % over 1000
+    np.testing.assert_allclose(ms, g @ s_nu, rtol=0.06)
+    # the section mean takes out the long waves: G is well below the envelope's mean square alone
+    plain = np.array([np.mean(env[sel] ** 2) for sel in masks]) * np.sum(s_nu * dnu)
+    assert np.all(g @ s_nu < 0.8 * plain)

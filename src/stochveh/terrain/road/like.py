@@ -62,7 +62,7 @@ import numpy as np
 from scipy.stats import norm
 
 from .grid import GridOptions, RegularGridRoad
-from .statistics import RoadStatistics
+from .statistics import ACTIVE_ENVELOPE, RoadStatistics
 from .synthesis import COHERENCE_PRESETS, TargetPsd, TopographySpec, fft_period, centreline, synthesize_tracks
 
 _K_TERMS = 60
@@ -171,9 +171,10 @@ def welch_kernel(n: np.ndarray, nu: np.ndarray, nper: int, du: float, envelope: 
     ``record``: the number of samples of the measured record, which the estimator detrends
     (least-squares line) before segmenting. When the record holds a single segment (a 10 m
     patch) that projection P changes the low bins markedly, and K is built from it exactly:
-    ``K_kj = dnu du (|F_k(w P e+_j)|^2 + |F_k(w P e-_j)|^2) / sum w^2`` with the complex
-    exponentials ``e+-_j(t) = exp(+-2 pi i nu_j t)`` over the record and F_k the DFT at n_k
-    (without P this is the formula above). Longer records: the whole-record line is negligible
+    ``K_kj = dnu du (|F_k(w M P (a e+_j))|^2 + |F_k(w M P (a e-_j))|^2) / sum w^2`` with the
+    complex exponentials ``e+-_j(t) = exp(+-2 pi i nu_j t)`` over the record, a the envelope
+    (1 without), M the segment's mean removal and F_k the DFT at n_k (the estimator detrends
+    the road a y, so P acts after a; without P, M and a this is the formula above). Longer records: the whole-record line is negligible
     against the segment means the estimator removes, and is ignored.
     """
     from scipy.signal import get_window
@@ -184,14 +185,16 @@ def welch_kernel(n: np.ndarray, nu: np.ndarray, nper: int, du: float, envelope: 
     if record is not None and record - nper < max(nper // 2, 1) and record >= nper:
         t = np.arange(record) * du
         x = np.vstack((np.ones(record), t - t.mean())).T  # orthogonal columns
-        win = w if envelope is None else w * np.asarray(envelope, float)[:nper]
+        env = np.ones(record) if envelope is None else np.asarray(envelope, float)[:record]
         k = np.rint(np.asarray(n) * nper * du).astype(int)
         out = np.zeros((n.size, nu.size))
         for sign in (1.0, -1.0):
             for c0 in range(0, nu.size, 256):  # blocks of frequencies (memory)
-                e = np.exp(sign * 2j * np.pi * nu[c0:c0 + 256, None] * t[None, :])
+                # the road is a(s) y(s); the estimator detrends that record, then windows it
+                e = env[None, :] * np.exp(sign * 2j * np.pi * nu[c0:c0 + 256, None] * t[None, :])
                 e -= (e @ x) / np.sum(x * x, axis=0) @ x.T
-                f = np.fft.fft(e[:, :nper] * win, axis=1)
+                seg = e[:, :nper] - e[:, :nper].mean(axis=1, keepdims=True)  # and removes the segment mean
+                f = np.fft.fft(seg * w, axis=1)
                 out[:, c0:c0 + 256] += (np.abs(f[:, k]) ** 2).T
         return out * (dnu * du / sw2)
     if envelope is None:
@@ -209,6 +212,63 @@ def welch_kernel(n: np.ndarray, nu: np.ndarray, nper: int, du: float, envelope: 
     kern = np.interp(np.abs(n[:, None] - nu[None, :]), f_grid, pw, right=0.0)
     kern += np.interp(n[:, None] + nu[None, :], f_grid, pw, right=0.0)
     return kern * (dnu * du / sw2)
+
+
+def _dtft(g: np.ndarray, nu: np.ndarray, du: float) -> np.ndarray:
+    """``sum_t g_t exp(2 pi i nu t du)`` of a real sequence at the frequencies ``nu`` [cycles/m]:
+    one FFT when nu lies on a grid j / (M du) (the synthesis grid), else by blocks."""
+    g = np.asarray(g, float)
+    if nu.size > 1:
+        big_m = int(round(1.0 / ((nu[1] - nu[0]) * du)))
+        j = np.rint(nu * big_m * du).astype(np.int64)
+        if big_m > 0 and np.allclose(j / (big_m * du), nu, rtol=0.0, atol=1e-9 * abs(nu[-1])):
+            fold = np.zeros(big_m)
+            np.add.at(fold, np.arange(g.size) % big_m, g)
+            return np.conj(np.fft.fft(fold))[j % big_m]
+    t = np.arange(g.size) * du
+    return np.concatenate([np.exp(2j * np.pi * nu[c0:c0 + 256, None] * t[None, :]) @ g for c0 in range(0, nu.size, 256)])
+
+
+def section_kernel(nu: np.ndarray, du: float, record: int, bounds: np.ndarray,
+                   envelope: np.ndarray | None = None) -> np.ndarray:
+    """Expected section mean squares as a linear map of a spectrum on the grid ``nu``.
+
+    The stationarity check (:func:`~.statistics.road_statistics`) detrends each track over the
+    record (least-squares line, projection P), cuts it into the sections of ``bounds`` [m]
+    (stations k du; both end stations belong to a section) and takes the mean square about
+    the section mean (centring C_k). For the field ``a(s) y(s)`` with y stationary of one-sided
+    PSD S(nu_j) (bins of width dnu) and a deterministic envelope a, that is
+    ``E ms_k = sum_j G_kj S(nu_j)`` with ``G_kj = dnu mean_{t in k} |(C_k P (a e_j))_t|^2`` and
+    ``e_j(t) = exp(2 pi i nu_j t)`` over the record. Returns G (n_sections, len(nu)).
+
+    It is what the Welch estimate does not say: a 10 m record resolves 0.1 cycles/m, and where
+    inside such a bin the power of a long wave lies decides how much of it a 1 m section's mean
+    removes (for a 2.5 m wave 43 %, a 2 m wave 60 %)."""
+    t = np.arange(record) * du
+    x1 = t - t.mean()  # the detrend's columns 1 and x1 are orthogonal
+    a = np.ones(record) if envelope is None else np.asarray(envelope, float)[:record]
+    i0 = [int(np.searchsorted(t, lo - 1e-9, side="left")) for lo in bounds[:-1]]
+    i1 = [int(np.searchsorted(t, hi + 1e-9, side="right")) for hi in bounds[1:]]
+    dnu = float(nu[1] - nu[0]) if nu.size > 1 else 1.0
+    # f = a e_j, p = P f = f - b0 - b1 x1 (b_c = <x_c, f> / |x_c|^2); per section k with n_k stations:
+    # ms_k = sum_k |p|^2 / n_k - |sum_k p / n_k|^2, every sum a DTFT of a real sequence (no loop over nu)
+    b0 = _dtft(a, nu, du) / record
+    b1 = _dtft(a * x1, nu, du) / float(np.sum(x1 * x1))
+    out = np.empty((len(i0), nu.size))
+    for k, (lo, hi) in enumerate(zip(i0, i1)):
+        sl = slice(lo, hi)
+        nk = float(hi - lo)
+        ak, xk = np.zeros(record), np.zeros(record)
+        ak[sl] = a[sl]
+        xk[sl] = a[sl] * x1[sl]
+        f0, f1 = _dtft(ak, nu, du), _dtft(xk, nu, du)  # sum_k f, sum_k x1 f
+        s_x, s_xx = float(np.sum(x1[sl])), float(np.sum(x1[sl] ** 2))
+        # sum_k |f - b0 - b1 x1|^2
+        sq = (float(np.sum(a[sl] ** 2)) - 2.0 * np.real(np.conj(b0) * f0 + np.conj(b1) * f1)
+              + np.abs(b0) ** 2 * nk + 2.0 * np.real(np.conj(b0) * b1) * s_x + np.abs(b1) ** 2 * s_xx)
+        mean = (f0 - b0 * nk - b1 * s_x) / nk
+        out[k] = sq / nk - np.abs(mean) ** 2
+    return out * dnu
 
 
 def deconvolve_welch(n: np.ndarray, measured: np.ndarray, nu: np.ndarray, kernel: np.ndarray,
@@ -257,6 +317,16 @@ def section_envelope_like(stats: RoadStatistics, s: np.ndarray) -> np.ndarray:
     return np.interp(np.mod(s, stats.length), st, env) / math.sqrt(norm2)
 
 
+def envelope_at(stats: RoadStatistics, s: np.ndarray, envelope: np.ndarray | None = None) -> np.ndarray:
+    """``envelope`` (values at the measured stations k du; default: the exported envelope
+    normalised, :func:`section_envelope_like`) at stations ``s`` [m], cyclic beyond the
+    measured length."""
+    if envelope is None:
+        return section_envelope_like(stats, s)
+    env = np.asarray(envelope, float)
+    return np.interp(np.mod(s, stats.length), np.arange(env.size) * stats.du, env)
+
+
 def trend_at(stats: RoadStatistics, s: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     """The measured trend (nu, n_tracks) at stations ``s`` and lateral ``offsets``: linear
     between the measured tracks and stations, held beyond them (a deterministic feature is not
@@ -286,7 +356,7 @@ def _quantile_moments(p: np.ndarray, q: np.ndarray) -> tuple[float, float, float
 
 
 def mixture_corrected_quantiles(p: np.ndarray, q: np.ndarray, stats: RoadStatistics, length: float,
-                                du: float) -> np.ndarray:
+                                du: float, envelope: np.ndarray | None = None) -> np.ndarray:
     """The stationarised quantile function deformed so that the realisation ``a(s) Y(s)``
     (envelope a, independent of the stationary field Y) has the measured pooled skewness and
     kurtosis.
@@ -298,10 +368,12 @@ def mixture_corrected_quantiles(p: np.ndarray, q: np.ndarray, stats: RoadStatist
     follows the roughness late, the quotient is large): this restores the moments. The
     deformation is the sinh-arcsinh map (Jones & Pewsey 2009) ``q' = sinh(delta asinh(q) - eps)``
     of the standardised quantiles (monotone for delta > 0), delta and eps solved for the two
-    moments; when no solution exists (kurtosis below 1 + skewness^2) q is returned unchanged."""
+    moments; when no solution exists (kurtosis below 1 + skewness^2) q is returned unchanged.
+    ``envelope``: the envelope at the measured stations k du (default: the exported one,
+    :func:`section_envelope_like`)."""
     from scipy.optimize import least_squares
 
-    a = section_envelope_like(stats, np.arange(int(math.ceil(length / du - 1e-9)) + 1) * du)
+    a = envelope_at(stats, np.arange(int(math.ceil(length / du - 1e-9)) + 1) * du, envelope)
     e2, e3, e4 = (float(np.mean(a**k)) for k in (2, 3, 4))
     sk_t = stats.skewness * e2**1.5 / e3
     ku_t = stats.kurtosis * e2**2 / e4
@@ -329,22 +401,75 @@ _MIXTURE_CACHE: dict = {}
 
 def _deconvolved_target(stats: RoadStatistics, nu: np.ndarray, nper: int, du: float, with_sections: bool) -> np.ndarray:
     """:func:`deconvolve_welch` of the measured PSD onto ``nu``, memoised per measurement and
-    grid (every realisation of a study shares it)."""
-    import hashlib
-
+    grid (every realisation of a study shares it); with sections, together with the envelope
+    calibrated for the estimator (:func:`calibrate_envelope_for_estimator`, in ``memo``)."""
     h = hashlib.sha256()
-    for a in (stats.n, stats.psd, stats.envelope if with_sections else np.zeros(1), nu):
+    for a in (stats.n, stats.psd, nu, *((stats.envelope, stats.section_rms, stats.section_bounds) if with_sections else ())):
         h.update(np.ascontiguousarray(a, dtype=float).tobytes())
     key = (h.hexdigest(), nper, du, with_sections, stats.length)
     if key not in _TARGET_CACHE:
-        env = None
+        record = int(round(stats.length / du)) + 1
+        memo = {}
         if with_sections:
-            env = section_envelope_like(stats, np.arange(int(round(stats.length / du)) + 1) * du)
-        kern = welch_kernel(stats.n, nu, nper, du, env, record=int(round(stats.length / du)) + 1)
+            env, s_nu, kern = calibrate_envelope_for_estimator(stats, nu, nper, du)
+            memo["envelope"] = env
+        else:
+            kern = welch_kernel(stats.n, nu, nper, du, None, record=record)
+            s_nu = deconvolve_welch(stats.n, stats.psd, nu, kern)
         if len(_TARGET_CACHE) > 8:
             _TARGET_CACHE.clear()
-        _TARGET_CACHE[key] = (deconvolve_welch(stats.n, stats.psd, nu, kern), kern, {})
+        _TARGET_CACHE[key] = (s_nu, kern, memo)
     return _TARGET_CACHE[key]
+
+
+#: at most this many rounds of the envelope's section calibration (:func:`calibrate_envelope_for_estimator`)
+CALIBRATION_ROUNDS = 4
+
+
+def calibrate_envelope_for_estimator(stats: RoadStatistics, nu: np.ndarray, nper: int, du: float,
+                                     rounds: int = CALIBRATION_ROUNDS, tol: float = 5e-3):
+    """The measured envelope with per-section factors such that the synthesised road's
+    *expected* section rms, as the stationarity check estimates it, has the measured profile
+    over the sections; with the deconvolved spectrum for that envelope.
+
+    The exported envelope is calibrated so that its own mean square over every section is the
+    section's measured mean square about the section mean (:func:`~.statistics.calibrate_envelope`).
+    A synthesised road ``a(s) y(s)`` is estimated differently: its section mean removes the
+    long waves of y (on a 1 m section of the Belgian block, with the 0.4-0.5 cycles/m block
+    peak, about 40 % of the variance), and the record's linear detrend a little more. Rounds of:
+    the deconvolved spectrum S for the current envelope (:func:`welch_kernel`,
+    :func:`deconvolve_welch`), the expected section mean squares ``G S``
+    (:func:`section_kernel`), and the factors ``c_k <- c_k rms_k / sqrt((G S)_k)`` (blended at the
+    boundaries like the export's; the envelope normalised to a mean square of 1, whose common
+    scale the spectrum absorbs) until the profile ``sqrt(G S) / rms_k`` is flat within ``tol``
+    over the sections that are not quiet (rms >= 5 % of the road's; a quiet one's envelope
+    sits at its floor). Sections with zero measured rms keep their factor. Returns (envelope at the record's
+    stations, S, Welch kernel)."""
+    from .synthesis import section_envelope
+
+    record = int(round(stats.length / du)) + 1
+    st = np.arange(record) * du
+    env0 = section_envelope_like(stats, st)
+    lengths = np.diff(stats.section_bounds)
+    transition = 0.5 * float(stats.extra.get("envelope_window", 0.25 * float(lengths[0])))
+    target = np.asarray(stats.section_rms, float)
+    live = target > 0
+    c = np.ones(target.size)
+    for _ in range(max(1, rounds)):
+        a = np.maximum(env0 * section_envelope(st, lengths, c**2, 1.0, transition), 1e-3)
+        a /= math.sqrt(float(np.mean(a**2)))
+        kern = welch_kernel(stats.n, nu, nper, du, a, record=record)
+        s_nu = deconvolve_welch(stats.n, stats.psd, nu, kern)
+        if target.size < 2 or not np.any(live):
+            break
+        ratio = np.ones(target.size)
+        ratio[live] = np.sqrt(np.maximum(section_kernel(nu, du, record, stats.section_bounds, a) @ s_nu, 1e-300))[live] / target[live]
+        loud = live & (target >= ACTIVE_ENVELOPE * stats.rms)  # quiet sections (a flat lead-in) sit at the floor
+        r = ratio[loud] / np.exp(np.mean(np.log(ratio[loud]))) if np.any(loud) else np.ones(1)
+        if np.max(np.abs(r - 1.0)) <= tol:
+            break
+        c = np.where(live, c / ratio, c)
+    return a, s_nu, kern
 
 
 def deconvolve_coherence(n: np.ndarray, measured: np.ndarray, nu: np.ndarray, spectrum: np.ndarray,
@@ -432,20 +557,7 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
     if spec.sections not in ("measured", "stationary"):
         raise ValueError(f"sections must be 'measured' or 'stationary', got {spec.sections!r}")
     with_sections = spec.sections == "measured" and stats.envelope is not None
-    if spec.marginal == "measured":
-        q = stats.quantile_stationary if with_sections else stats.quantile
-        if with_sections and spec.method == "iaaft":
-            key = (hashlib.sha256(np.concatenate((stats.p, q, stats.envelope)).tobytes()).hexdigest(),
-                   stats.skewness, stats.kurtosis, stats.length, length, du)
-            if key not in _MIXTURE_CACHE:
-                if len(_MIXTURE_CACHE) > 8:
-                    _MIXTURE_CACHE.clear()
-                _MIXTURE_CACHE[key] = mixture_corrected_quantiles(stats.p, q, stats, length, du)
-            q = _MIXTURE_CACHE[key]
-        marginal = EmpiricalMarginal(stats.p, q)
-    elif spec.marginal == "gaussian":
-        marginal = None
-    else:
+    if spec.marginal not in ("measured", "gaussian"):
         raise ValueError(f"marginal must be 'measured' or 'gaussian', got {spec.marginal!r}")
     target = stats.psd
     deconvolve = spec.deconvolve and abs(du - stats.du) <= 1e-9 * stats.du
@@ -481,6 +593,20 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
             coh = GridCoherence(nu[1:], stats.spacings, memo["coherence"])
     else:
         psd = TargetPsd(table=(stats.n, target), steps=True)
+        memo = {}
+    envelope = memo.get("envelope") if deconvolve and with_sections else None  # calibrated for the estimator
+    marginal = None
+    if spec.marginal == "measured":
+        q = stats.quantile_stationary if with_sections else stats.quantile
+        if with_sections and spec.method == "iaaft":
+            key = (hashlib.sha256(np.concatenate((stats.p, q, stats.envelope, [] if envelope is None else envelope))
+                                  .tobytes()).hexdigest(), stats.skewness, stats.kurtosis, stats.length, length, du)
+            if key not in _MIXTURE_CACHE:
+                if len(_MIXTURE_CACHE) > 8:
+                    _MIXTURE_CACHE.clear()
+                _MIXTURE_CACHE[key] = mixture_corrected_quantiles(stats.p, q, stats, length, du, envelope)
+            q = _MIXTURE_CACHE[key]
+        marginal = EmpiricalMarginal(stats.p, q)
     z = synthesize_tracks(length, du, psd, offsets, np.random.default_rng(s_rough), coherence_model=coh,
                           correlation_length=lc, n_min=n_lo, n_max=n_hi, marginal=marginal,
                           spectral_iterations=SPECTRAL_ITERATIONS,
@@ -488,7 +614,7 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
                           fft_length=m).T.copy()
     s = np.arange(z.shape[0]) * du
     if with_sections:
-        z *= section_envelope_like(stats, s)[:, None]
+        z *= envelope_at(stats, s, envelope)[:, None]
     if spec.lead_in > 0:
         ramp = np.clip((s - spec.lead_in) / spec.lead_in, 0.0, 1.0)
         z *= (0.5 - 0.5 * np.cos(np.pi * ramp))[:, None]
@@ -505,5 +631,6 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
                            options=GridOptions(interpolation=spec.interpolation), name=f"like-{whole.name}")
 
 
-__all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "trend_at",
-           "mixture_corrected_quantiles", "deconvolve_coherence", "GridCoherence", "welch_kernel", "deconvolve_welch"]
+__all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
+           "mixture_corrected_quantiles", "deconvolve_coherence", "GridCoherence", "welch_kernel", "deconvolve_welch",
+           "section_kernel", "calibrate_envelope_for_estimator"]
