@@ -188,3 +188,21 @@ def test_enveloped_record_kernels_are_the_expected_estimates():
     # the section mean takes out the long waves: G is well below the envelope's mean square alone
     plain = np.array([np.mean(env[sel] ** 2) for sel in masks]) * np.sum(s_nu * dnu)
     assert np.all(g @ s_nu < 0.8 * plain)
+
+
+def test_lateral_correlation_matrices_are_the_track_correlations():
+    """rho(|o_j - o_l|) for every track pair: a cosine sum (Bochner) is positive semi-definite,
+    two wide lags that no correlation of these tracks can have are not."""
+    from stochveh.terrain.road.like import lateral_correlation_matrices
+
+    offsets = np.arange(8) * 0.2
+    spacings = np.arange(1, 8) * 0.2
+    valid = 0.7 * np.cos(2 * np.pi * 0.4 * spacings) + 0.3 * np.exp(-spacings / 0.5)
+    bad = valid.copy()
+    bad[-2:] = [-0.9, 0.9]
+    r = lateral_correlation_matrices(np.stack((valid, bad), axis=1), spacings, offsets)
+    assert r.shape == (2, 8, 8)
+    np.testing.assert_array_equal(np.diagonal(r, axis1=1, axis2=2), 1.0)
+    assert r[0, 0, 3] == valid[2] and r[0, 5, 1] == valid[3]
+    lam = np.linalg.eigvalsh(r)[:, 0]
+    assert lam[0] > -1e-12 and lam[1] < -0.1

@@ -11,7 +11,10 @@ whose measured rms is below 5 % of the road's (a flat lead-in) is compared in ab
 twist track is validated twice: as a Gaussian stationary family (PSD, coherence) and as its
 measured deterministic trend plus synthesised residuals (marginal, sections; its PSD and
 coherence are then known shortfalls); the 10 m Belgian-block patch's remaining misses are
-shown to lie within the estimator's own scatter (test_belgian_block_measurement_is_a_member_of_the_family).
+strict xfails whose reasons give the cause and the right statistic (the scatter of a
+20-realisation mean, the 200-realisation mean, the expected value), and
+test_belgian_block_sections_follow_the_estimator_calibrated_expectation /
+test_belgian_block_coherence_limits assert what those reasons rest on.
 """
 
 from __future__ import annotations
@@ -20,7 +23,9 @@ import numpy as np
 import pytest
 
 from stochveh.terrain.road.files import load_road
-from stochveh.terrain.road.like import LikeSpec, make_like, trend_at
+from stochveh.terrain.road.like import (LikeSpec, calibrate_envelope_for_estimator, lateral_correlation_matrices, make_like,
+                                       section_kernel, trend_at)
+from stochveh.terrain.road.synthesis import fft_period
 from stochveh.terrain.road.statistics import export_statistics, load_statistics, road_statistics
 
 from pathlib import Path
@@ -124,19 +129,21 @@ def _known(reason):
     return pytest.mark.xfail(strict=True, reason=f"known shortfall, figures in docs/roads.md: {reason}")
 
 
-# The Belgian-block patch is one 10 m Welch segment: its own estimates are single samples whose
-# scatter (sd of one realisation's estimate over the family, printed in the reasons and checked in
-# test_belgian_block_measurement_is_a_member_of_the_family) exceeds the issue's tolerances.
+# The Belgian-block patch is one 10 m Welch segment: a 20-realisation mean of its estimates
+# scatters by sd 0.03-0.06 (PSD octaves), 0.04 (1 m section rms) and up to 0.13 (coherence at the
+# widest spacings), measured over 200 realisations (docs/roads.md gives the figures).
 @pytest.mark.parametrize("key", [
     "rms_course",
-    pytest.param("belgian_block", marks=_known("the 1.6 cycles/m octave comes out 0.87: one realisation's octave "
-                                               "estimate scatters by sd 0.13-0.26 on this 10 m patch, and the measured "
-                                               "values lie within 0.6 sd of the family mean")),
+    pytest.param("belgian_block", marks=_known("the 1.6 cycles/m octave comes out 0.887 for seeds 0-19, not a bias: "
+                                               "over 200 realisations the octaves are 1.029 / 0.998 / 1.008 and a "
+                                               "20-realisation mean scatters by sd 0.062 / 0.033 / 0.057, so an unbiased "
+                                               "family meets 10 % in all three octaves with 20 realisations 8 times in 10")),
     "horstwalde",
-    pytest.param("horstwalde_trend", marks=_known("with the trend, the 0.2 and 0.4 cycles/m octaves come out 0.63 and "
-                                                  "0.84: the residual of the ramps (corners, the 0.77 m drop at 150 m) is "
-                                                  "deterministic detail that a synthesised residual does not put in phase "
-                                                  "with the trend"))])
+    pytest.param("horstwalde_trend", marks=_known("with the trend, the 0.2 and 0.4 cycles/m octaves come out 0.64 and "
+                                                  "0.85: trend H z and measured residual (1 - H) z are coherent where the "
+                                                  "low-pass H is neither 0 nor 1, the measured PSD holds their cross term "
+                                                  "2 H (1 - H) |Z|^2 and an independently synthesised residual does not "
+                                                  "(octave means of H^2 + (1 - H)^2 for a flat spectrum: 0.54 and 0.81)"))])
 def test_mean_psd_within_10_percent_in_every_octave_band(key):
     _check_psd(*family(key))
 
@@ -151,41 +158,65 @@ def test_skewness_and_kurtosis_within_10_percent(key):
 
 @pytest.mark.parametrize("key", [
     "rms_course",
-    pytest.param("belgian_block", marks=_known("up to 0.36 (3.2 m, 1.6 cycles/m octave), where the measured "
-                                               "single-segment estimate exceeds 1 at some spacings; one realisation's "
-                                               "estimate scatters by sd up to 0.62, the measured lies within 2.1 sd")),
+    pytest.param("belgian_block", marks=_known("up to 0.41 (3.4 m, 1.6 cycles/m octave; 200-realisation mean: 0.32, "
+                                               "a bias): the patch's single-segment coherence is no valid correlation of "
+                                               "its tracks at 85 % of the Welch frequencies (the synthesis's spectral "
+                                               "matrices: at 99.8 %, 15 % of the trace clipped), the spectrum deconvolved from one periodogram is near zero at "
+                                               "many frequencies so a bin's expected coherence is its neighbours', and at "
+                                               "3-3.4 m a 20-realisation mean scatters by sd 0.07-0.13 > 0.05")),
     "horstwalde",
-    pytest.param("horstwalde_trend", marks=_known("0.07 at wide spacings in the lowest octave band"))])
+    pytest.param("horstwalde_trend", marks=_known("0.08 at wide spacings in the lowest octave bands: the trend-residual "
+                                                  "cross term of the co-spectra, as for the PSD"))])
 def test_coherence_within_0_05(key):
     _check_coherence(*family(key))
 
 
 @pytest.mark.parametrize("key", [
     "rms_course",
-    pytest.param("belgian_block", marks=_known("1 m sections up to 21 % high: a 1 m section's rms scatters by "
-                                               "sd 10-17 % between realisations (a few long waves set it), the measured "
-                                               "within 1.2 sd")),
+    pytest.param("belgian_block", marks=_known("1 m sections 4-16 % high for seeds 0-19 (200-realisation mean 6-9 %, "
+                                               "sd of a 20-mean 4 %): the estimator-calibrated envelope makes the "
+                                               "expected profile flat, every section 1.09 x measured, a common factor "
+                                               "that the measured PSD sets: a stationary field with it keeps 0.58 of its "
+                                               "variance inside 1 m sections, the patch 0.44 (z = -2.5 among realisations)")),
     "horstwalde_trend"])
 def test_section_rms_within_10_percent(key):
     _check_sections(*family(key))
 
 
-def test_belgian_block_measurement_is_a_member_of_the_family():
-    """What the 10 m patch can tell: its single-segment estimates (PSD per octave, coherence per
-    spacing and octave, 1 m section rms) each lie within 3 standard deviations of one
-    realisation's estimate about the family mean -- the measurement is a plausible member of the
-    family, and the residual differences of the xfails above are within the estimator's scatter."""
+def test_belgian_block_sections_follow_the_estimator_calibrated_expectation():
+    """The 1 m sections of the 10 m patch: the envelope calibrated for the estimator (section
+    mean removal and record detrend of a(s) y(s), :func:`section_kernel`) gives every section
+    the same expected ratio to its measured rms -- the profile over the sections is the measured
+    one -- and the 20 realisations' mean squares agree with that expectation within 3 standard
+    deviations of a 20-realisation mean. What stays is one common factor (docs/roads.md): the
+    spectrum absorbs any common scale of the envelope, so it is set by the measured PSD."""
     meas, reals = family("belgian_block")
-    psd = np.array([list(_octave_ratios(meas, r.psd).values()) for r in reals])
+    record = int(round(meas.length / meas.du)) + 1
+    m = fft_period(record, meas.du, float(meas.n[0]))
+    nu = np.arange(1, m // 2 + 1) / (m * meas.du)
+    nper = int(round(meas.segment_length / meas.du))
+    env, s_nu, _ = calibrate_envelope_for_estimator(meas, nu, nper, meas.du)
+    expected_ms = section_kernel(nu, meas.du, record, meas.section_bounds, env) @ s_nu
+    ratio = np.sqrt(expected_ms) / meas.section_rms
+    assert np.ptp(ratio) / ratio.mean() < 0.01  # flat: the measured profile over the sections
+    ms = np.array([r.section_rms for r in reals]) ** 2
+    sd20 = ms.std(axis=0, ddof=1) / np.sqrt(ms.shape[0])
+    assert np.all(np.abs(ms.mean(axis=0) - expected_ms) <= 3.0 * sd20)
+
+
+def test_belgian_block_coherence_limits():
+    """Why 0.05 cannot be verified on the patch: (i) its single-segment coherence at one
+    frequency is no valid correlation of its 18 tracks (the lag average of one vector of Fourier
+    coefficients: a negative eigenvalue at most frequencies), so a synthesis can only realise a
+    projection of it; (ii) at the widest spacings (one or two track pairs) the mean over 20
+    realisations itself scatters by more than 0.05 (sd of one realisation's octave estimate /
+    sqrt(20), any family with this estimator's variance)."""
+    meas, reals = family("belgian_block")
+    lam = np.linalg.eigvalsh(lateral_correlation_matrices(meas.coherence, meas.spacings, meas.offsets))[:, 0]
+    assert np.mean(lam < -1e-9) > 0.5
     coh = np.array([_octave_coherence(meas, r.coherence) for r in reals])
-    sec = np.array([r.section_rms for r in reals])
-    for name, est, ref in (("PSD octave ratio", psd, np.ones(psd.shape[1])),
-                           ("coherence", coh, _octave_coherence(meas, meas.coherence)),
-                           ("section rms", sec, meas.section_rms)):
-        z = np.abs(est.mean(axis=0) - ref) / est.std(axis=0, ddof=1)
-        assert z.max() <= 3.0, f"{name}: measured {z.max():.2f} sd from the family mean"
-    # and the scatter is what makes 10 % unresolvable: one realisation's octave estimate varies by > 10 %
-    assert psd.std(axis=0, ddof=1).min() > 0.10
+    sd20 = coh.std(axis=0, ddof=1) / np.sqrt(len(reals))
+    assert sd20[-1].max() > 0.05
 
 
 def test_rms_course_marginal_is_not_gaussian_and_matches():

@@ -472,6 +472,20 @@ def calibrate_envelope_for_estimator(stats: RoadStatistics, nu: np.ndarray, nper
     return a, s_nu, kern
 
 
+def lateral_correlation_matrices(rho: np.ndarray, spacings: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Correlation matrices ``R_jl(nu) = rho(nu, |o_j - o_l|)`` (nu.size, N, N) of the tracks at
+    ``offsets`` from a coherence tabulated for ``spacings`` (rows of ``rho``; every distance
+    between the offsets is one of them). A coherence is realisable by a synthesis of these
+    tracks only where every matrix is positive semi-definite; where it is not, the
+    synthesis's per-frequency square root clips the negative eigenvalues (which lowers the
+    coherence of that frequency)."""
+    d = np.abs(offsets[:, None] - offsets[None, :])
+    tol = 1e-9 * max(float(spacings[-1]), 1.0)
+    idx = np.where(d <= tol, spacings.size, np.minimum(np.searchsorted(spacings, d - tol), spacings.size - 1))
+    rows = np.vstack((rho, np.ones((1, rho.shape[1]))))
+    return rows[idx].transpose(2, 0, 1)
+
+
 def deconvolve_coherence(n: np.ndarray, measured: np.ndarray, nu: np.ndarray, spectrum: np.ndarray,
                          kernel: np.ndarray, iterations: int = 40) -> np.ndarray:
     """Coherence rho(nu) in [-1, 1] on ``nu`` whose expected Welch estimate with the auto-spectrum
@@ -632,5 +646,5 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
 
 
 __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
-           "mixture_corrected_quantiles", "deconvolve_coherence", "GridCoherence", "welch_kernel", "deconvolve_welch",
+           "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
            "section_kernel", "calibrate_envelope_for_estimator"]
