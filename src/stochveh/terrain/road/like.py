@@ -39,9 +39,12 @@ Sections (non-stationarity)
     ``sections = "measured"``: the stationary field uses the *stationarised* quantile function,
     deformed (:func:`mixture_corrected_quantiles`) so that the field times the envelope has the
     measured skewness and kurtosis, and is multiplied by the measured, section-calibrated
-    envelope a(s) (:func:`~.statistics.calibrate_envelope`; repeated cyclically when the new road
-    is longer than the measurement; normalised to a mean square of 1 over one measured length);
-    ``"stationary"``: no envelope, the pooled marginal.
+    envelope a(s) (:func:`~.statistics.calibrate_envelope`), calibrated once more for the
+    estimator (:func:`calibrate_envelope_for_estimator`: the expected section rms of the
+    detrended, section-centred a y, :func:`section_kernel`, has the measured profile over the
+    sections); repeated cyclically when the new road is longer than the measurement;
+    normalised to a mean square of 1 over one measured length. ``"stationary"``: no envelope,
+    the pooled marginal.
 
 Trend (``trend = "measured"``, when the statistics carry one: ``road analyze --trend-cutoff``)
     The residual's statistics are synthesised as above and the measured deterministic trend is
