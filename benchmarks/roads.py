@@ -10,7 +10,10 @@ Prints, in one run:
 2. the naive mesh query (every triangle tested for every point) on the triangulation of the
    same grids, and its ratio to the grid lookup;
 3. mesh -> grid rasterisation time for 1e4, 1e5 and 1e6 triangles (target: linear, >= 1e6
-   triangles/s).
+   triangles/s);
+4. the expected section mean squares of a synthesised road (``like``: ``section_kernel``, four
+   DTFTs per section) against evaluating every frequency's exponential over the record, on a
+   10 m and a 505 m record (the Belgian block, the 2 in course), with their ratio and agreement.
 
 Kernels are compiled (and cached) before timing. Run: ``.venv/bin/python benchmarks/roads.py``.
 """
@@ -138,6 +141,39 @@ def _mesh(n_tri: int, rng) -> TriangleMesh:
     return TriangleMesh(nodes, tris, 0.8)
 
 
+def _section_kernel_direct(nu, du, record, bounds, a):
+    """Reference: every frequency's detrended, enveloped exponential over the record, by blocks."""
+    t = np.arange(record) * du
+    x = np.vstack((np.ones(record), t - t.mean())).T
+    masks = [(t >= lo - 1e-9) & (t <= hi + 1e-9) for lo, hi in zip(bounds[:-1], bounds[1:])]
+    out = np.empty((len(masks), nu.size))
+    for c0 in range(0, nu.size, 256):
+        e = a[None, :] * np.exp(2j * np.pi * nu[c0:c0 + 256, None] * t[None, :])
+        e -= (e @ x) / np.sum(x * x, axis=0) @ x.T
+        for k, sel in enumerate(masks):
+            c = e[:, sel] - e[:, sel].mean(axis=1, keepdims=True)
+            out[k, c0:c0 + 256] = np.mean(c.real**2 + c.imag**2, axis=1)
+    return out * (nu[1] - nu[0])
+
+
+def section_kernel_table():
+    from stochveh.terrain.road.like import section_kernel
+
+    print("4. Expected section mean squares (like: section_kernel) vs direct evaluation per frequency")
+    print(f"   {'record':>8} {'frequencies':>12} {'sections':>9} {'DTFT':>9} {'direct':>9} {'ratio':>7} {'max rel diff':>13}")
+    for record, du, m in ((1001, 0.01, 2048), (10096, 0.05, 10095)):
+        nu = np.arange(1, m // 2 + 1) / (m * du)
+        t = np.arange(record) * du
+        a = 0.5 + 0.5 * np.sin(np.pi * t / t[-1]) ** 2
+        bounds = np.linspace(0.0, t[-1], 11)
+        fast = _best(lambda: section_kernel(nu, du, record, bounds, a))
+        slow = _best(lambda: _section_kernel_direct(nu, du, record, bounds, a), repeat=1)
+        g, ref = section_kernel(nu, du, record, bounds, a), _section_kernel_direct(nu, du, record, bounds, a)
+        print(f"   {record:8d} {nu.size:12d} {bounds.size - 1:9d} {fast * 1e3:7.1f}ms {slow * 1e3:7.0f}ms "
+              f"{slow / fast:7.0f} {np.max(np.abs(g - ref)) / np.max(ref):13.1e}")
+
+
 if __name__ == "__main__":
     lookup_table()
     conversion_table()
+    section_kernel_table()
