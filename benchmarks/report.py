@@ -7,6 +7,7 @@ would::
     stochveh run STUDY --out DIR --no-report     # simulation: wall time of the command
     stochveh report DIR                           # the report (first time: everything drawn)
     stochveh run STUDY --out DIR                  # no-op resume: nothing to run, report current
+    stochveh run STUDY --out DIR2                 # simulation + report in one process (make run)
 
 and prints the report / simulation wall-time ratio (the target is <= 0.20) and the no-op resume
 time (target <= 2 s), with the CPU time of the report and of the resume (every process the
@@ -78,6 +79,10 @@ def measure(label: str, study: Path, out: Path) -> dict:
     executed = float(m.group(2)) if m else float("nan")
     rep, _ = _run(["report", str(out)], "report")
     noop, text2 = _run(["run", str(study), "--out", str(out), "-q"], "noop")
+    # the report inside `stochveh run` (what `make run` does): the same study in a fresh folder with
+    # the report; its report part is that command's time less the simulation-only command's time
+    with_rep, _ = _run(["run", str(study), "--out", str(out) + "-with-report", "-q"], "with_report")
+    shutil.rmtree(str(out) + "-with-report", ignore_errors=True)
     cpu = dict(_CPU)
     import sqlite3
 
@@ -95,6 +100,7 @@ def measure(label: str, study: Path, out: Path) -> dict:
     inproc = time.perf_counter() - t0
     ru1, rc1 = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
     return {"label": label, "sim": sim, "executed": executed, "report": rep, "report_inproc": inproc, "cpu": cpu,
+            "with_report": with_rep,
             "load": (load0, os.getloadavg()[0]),
             "cpu_main": ru1.ru_utime - ru0.ru_utime, "cpu_workers": rc1.ru_utime - rc0.ru_utime, "noop": noop,
             "store_mb": _size(out / "results.zarr"), "runs": int(m.group(1)) if m else -1}
@@ -129,6 +135,9 @@ def main() -> None:
               f"(in-process write_report {r['report_inproc']:.2f} s: CPU {r['cpu_main']:.2f} s here + {r['cpu_workers']:.2f} s in figure workers)")
         print(f"  ratio        report / simulation        {r['report'] / r['sim']:7.3f} wall  "
               f"(target <= 0.20; report CPU / the runs' summed time {c['report'] / c['runs']:.3f})")
+        added = r["with_report"] - r["sim"]
+        print(f"  in `stochveh run` with the report        {r['with_report']:7.2f} s wall: the report adds {added:.2f} s "
+              f"= {added / r['sim']:.3f} of the simulation-only command (fresh folder; run-to-run noise included)")
         print(f"  no-op resume `stochveh run` again        {r['noop']:7.2f} s wall {c['noop']:7.2f} s CPU  (target <= 2 s)")
 
 
