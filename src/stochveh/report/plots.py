@@ -31,26 +31,17 @@ def group_labels(ds: xr.Dataset) -> np.ndarray:
 
 
 def _minmax_decimate(t: np.ndarray, y: np.ndarray, buckets: int = 1200) -> tuple[np.ndarray, np.ndarray]:
-    """Keep each bucket's min and max (in time order) so peaks survive drawing at screen resolution."""
-    n = t.size
-    if n <= 2 * buckets:
-        return t, y
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    lo = np.minimum.reduceat(y, edges[:-1], axis=-1)
-    hi = np.maximum.reduceat(y, edges[:-1], axis=-1)
-    tt = np.repeat(0.5 * (t[edges[:-1]] + t[np.minimum(edges[1:], n) - 1]), 2)
-    yy = np.stack([lo, hi], axis=-1).reshape(*y.shape[:-1], -1)
-    return tt, yy
+    """Each bucket's min and max (:func:`stochveh.figspec.minmax_decimate`), so peaks survive drawing."""
+    from ..figspec import minmax_decimate
+
+    return minmax_decimate(t, y, buckets)
 
 
 def _band(t: np.ndarray, lo: np.ndarray, hi: np.ndarray, buckets: int):
-    """A min-max band at screen resolution: per bucket the lowest ``lo`` and highest ``hi``."""
-    n = t.size
-    if n <= 2 * buckets:
-        return t, lo, hi
-    edges = np.linspace(0, n, buckets + 1).astype(int)
-    tb = 0.5 * (t[edges[:-1]] + t[np.minimum(edges[1:], n) - 1])
-    return tb, np.minimum.reduceat(lo, edges[:-1]), np.maximum.reduceat(hi, edges[:-1])
+    """A min-max band at screen resolution (:func:`stochveh.figspec.minmax_band`)."""
+    from ..figspec import minmax_band
+
+    return minmax_band(t, lo, hi, buckets)
 
 
 def channel_figure(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs: int = 200, buckets: int = 400,
