@@ -129,3 +129,18 @@ def test_remembered_units_are_pints(tmp_path, monkeypatch):
     finally:
         units._remembered.cache_clear()
         units._parse.cache_clear()
+
+
+def test_percentiles_of_sorted_are_numpys():
+    from stochveh.analysis.stats import percentiles_of_sorted
+
+    rng = np.random.default_rng(9)
+    for t in range(300):
+        n = int(rng.integers(1, 70))
+        x = rng.normal(size=(n, int(rng.integers(1, 30))))
+        if t % 3 == 0:
+            x = np.round(x, 1)  # ties
+        if t % 5 == 0:
+            x[int(rng.integers(0, n)), 0] = np.nan  # numpy: that column's percentiles are NaN
+        qs = [float(v) for v in rng.uniform(0, 100, size=3)] + [0.0, 50.0, 100.0]
+        np.testing.assert_array_equal(percentiles_of_sorted(np.sort(x, axis=0), qs), np.percentile(x, qs, axis=0))

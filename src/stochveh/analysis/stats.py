@@ -46,12 +46,44 @@ def ensemble_stats(ds: xr.Dataset, channel: str, percentiles: Sequence[float] = 
         cols["std"] = ("time", x.std(axis=0, ddof=1) if x.shape[0] > 1 else np.zeros(x.shape[1]))
         if len(percentiles):  # the runs sorted once per time sample, then every percentile (the same values,
             # 1.4-20 x faster than partitioning the unsorted runs: a percentile only reads order statistics)
-            qs = np.percentile(np.sort(x, axis=0), [float(q) for q in percentiles], axis=0, overwrite_input=True)
+            qs = percentiles_of_sorted(np.sort(x, axis=0), [float(q) for q in percentiles])
             for q, v in zip(percentiles, qs):
                 cols[_pname(q)] = ("time", v)
     out = xr.Dataset(cols, coords={"time": ds["time"].values})
     out.attrs.update({"channel": channel, "units": ds[channel].attrs.get("units", ""),
                       "n_runs": int(idx.size), "n_excluded": n_total - int(idx.size)})
+    return out
+
+
+def percentiles_of_sorted(xs: np.ndarray, percentiles) -> np.ndarray:
+    """``np.percentile(xs, percentiles, axis=0)`` (the default linear method) of ``xs`` already
+    sorted along axis 0, read from its order statistics: with ``h = (n - 1) q / 100``, the rows
+    ``floor(h)`` and ``floor(h) + 1`` interpolated by numpy's own formula (``a + (b - a) g``, or
+    ``b - (b - a)(1 - g)`` for ``g >= 1/2``), NaN where a column holds a NaN. numpy partitions the
+    whole array again for this (20x the time on 64 runs); the first columns are checked against
+    np.percentile itself, and np.percentile computes everything if they differ."""
+    xs = np.asarray(xs, dtype=float)
+    n = xs.shape[0]
+    q = np.true_divide(np.asarray(percentiles, dtype=float), 100)
+    if n == 0 or q.size == 0 or np.any((q < 0) | (q > 1)):
+        return np.percentile(xs, percentiles, axis=0)
+    virtual = (n - 1) * q
+    prev = np.floor(virtual)
+    nxt = prev + 1
+    top = virtual >= n - 1
+    prev[top], nxt[top] = -1, -1
+    prev, nxt = prev.astype(np.intp), nxt.astype(np.intp)
+    gamma = np.asarray(virtual - prev, dtype=virtual.dtype).reshape(q.shape + (1,) * (xs.ndim - 1))
+    a, b = xs[prev], xs[nxt]
+    diff = b - a
+    out = np.add(a, diff * gamma)
+    np.subtract(b, diff * (1 - gamma), out=out, where=gamma >= 0.5, casting="unsafe")
+    nan = np.isnan(xs[-1])
+    if nan.any():
+        out[..., nan] = np.nan
+    check = (slice(None),) + (slice(0, 3),) * (xs.ndim - 1)
+    if not np.array_equal(out[(slice(None),) + check[1:]], np.percentile(xs[check], percentiles, axis=0), equal_nan=True):
+        return np.percentile(xs, percentiles, axis=0)  # another numpy's formula: numpy decides
     return out
 
 
