@@ -60,8 +60,6 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
-from numba import njit
-
 from ..errors import SpecError
 from .reliability import RunSelection, finite_values, new_axes, valid_runs
 
@@ -119,8 +117,22 @@ def reversals(x) -> tuple[np.ndarray, np.ndarray]:
     return idx[sel], v[sel]
 
 
-@njit(cache=True)
-def _rainflow_kernel(v):  # pragma: no cover - compiled
+_COMPILED = None
+
+
+def _rainflow_kernel(v):
+    """:func:`_rainflow_counts` compiled by numba (``@njit(cache=True)``) on the first call: numba is
+    imported only when a history is counted (0.15-0.35 s that a report whose fatigue pass runs in
+    another process, or a study without histories, does not pay)."""
+    global _COMPILED
+    if _COMPILED is None:
+        from numba import njit
+
+        _COMPILED = njit(cache=True)(_rainflow_counts)
+    return _COMPILED(v)
+
+
+def _rainflow_counts(v):  # pragma: no cover - compiled
     """ASTM E1049-85 §5.4.4 three-point rule on the reversal values ``v``.
 
     Returns ``(range, mean, count, start, end, n)``: the first ``n`` entries are the cycles in
@@ -215,6 +227,22 @@ def rainflow_cycles(x, *, repeating: bool = False, engine: str = "kernel") -> Cy
         start=ridx[out[:, 3].astype(int)],
         end=ridx[out[:, 4].astype(int)],
     )
+
+
+def _binned(which: np.ndarray, n: int, x: np.ndarray, x_edges: np.ndarray, y: np.ndarray, y_edges: np.ndarray,
+            w: np.ndarray) -> np.ndarray:
+    """Sums of ``w`` per (``which``, x bin, y bin): an (n, len(x_edges) - 1, len(y_edges) - 1)
+    array, each layer the ``np.histogram2d`` of that run's cycles (the same bins: right-open,
+    the last edge closed, values outside dropped)."""
+    def index(v, edges):
+        i = np.searchsorted(edges, v, side="right")
+        i[v == edges[-1]] -= 1  # the last bin includes its right edge
+        return i
+
+    nx, ny = x_edges.size + 1, y_edges.size + 1  # with an outlier bin on either side
+    flat = (which * nx + index(x, x_edges)) * ny + index(y, y_edges)
+    hist = np.bincount(flat, weights=w, minlength=n * nx * ny).reshape(n, nx, ny)
+    return hist[:, 1:-1, 1:-1]
 
 
 def range_mean_matrix(cycles: Cycles, range_edges, mean_edges) -> np.ndarray:
@@ -415,7 +443,10 @@ def fatigue_ensemble(
     sel = valid_runs(ds, channel, runs_subset=runs_subset)
     if sel.n_used == 0:
         raise SpecError("<dataset>", channel, "at least one completed run with finite values", sel.summary())
-    da = ds[channel].sel(run=sel.used).transpose("run", "time")
+    da = ds[channel]
+    if da.dims != ("run", "time"):
+        da = da.transpose("run", "time")
+    rows = np.flatnonzero(np.isin(np.asarray(ds["run"].values), sel.used))  # the used runs' rows, in run order
     time = np.asarray(ds["time"].values, dtype=float)
     if n_eq is None:
         if duration is None:
@@ -428,7 +459,7 @@ def fatigue_ensemble(
         n_eq = eq_frequency * float(duration)
     elif not (isinstance(n_eq, (int, float)) and math.isfinite(n_eq) and n_eq > 0):
         raise SpecError("<analysis>", "n_eq", "a positive number of equivalent cycles", n_eq)
-    block = np.asarray(da.values, dtype=float)
+    block = np.asarray(np.asarray(da.values)[rows], dtype=float)
     stress = [apply_transfer(block[i], transfer) for i in range(sel.n_used)]
     lo = min(float(s.min()) for s in stress)
     hi = max(float(s.max()) for s in stress)
@@ -439,17 +470,20 @@ def fatigue_ensemble(
     dels = np.zeros(sel.n_used)
     ncyc = np.zeros(sel.n_used)
     rmax = np.zeros(sel.n_used)
-    matrix = np.zeros((range_bins, mean_bins))
-    counts = np.zeros((sel.n_used, range_bins))
+    parts = []
     for i, s in enumerate(stress):
         cyc = rainflow_cycles(s, repeating=repeating)
         damage[i] = miner_damage(cyc, sn)
         dels[i] = damage_equivalent_load(cyc, sn.m, n_eq)
         ncyc[i] = cyc.total
         rmax[i] = float(cyc.range.max()) if len(cyc) else 0.0
-        rm = range_mean_matrix(cyc, r_edges, m_edges)
-        matrix += rm
-        counts[i] = rm.sum(axis=1)
+        parts.append((np.full(len(cyc), float(i)), cyc.range, cyc.mean, cyc.count))
+    # every run's range-mean matrix in one histogram over (run, range, mean): the same bins as
+    # range_mean_matrix per run, and counts are multiples of 1/2, so every sum is exact
+    which, rr, mm, cc = (np.concatenate([p[k] for p in parts]) for k in range(4))
+    per_run = _binned(which.astype(np.intp), sel.n_used, rr, r_edges, mm, m_edges, cc)
+    matrix = per_run.sum(axis=0)
+    counts = per_run.sum(axis=2)
     units = ds[channel].attrs.get("units", "")
     return xr.Dataset(
         {

@@ -36,8 +36,8 @@ Extreme values (small probabilities)
     When few or no runs exceed ``u`` the binomial estimate is 0 with a wide interval. A
     generalised extreme-value model fitted to the per-run maxima extrapolates into the tail:
     GEV ``F(y) = exp(-(1 + xi (y - mu)/sigma)^(-1/xi))`` (Gumbel is the limit ``xi -> 0``:
-    ``F(y) = exp(-exp(-(y - mu)/sigma))``), fitted by maximum likelihood (``scipy.stats``;
-    note scipy's ``genextreme`` shape is ``c = -xi``). Its uncertainty comes from a parametric
+    ``F(y) = exp(-exp(-(y - mu)/sigma))``), fitted by maximum likelihood (:func:`gumbel_mle`;
+    the GEV with ``scipy.stats``, whose ``genextreme`` shape is ``c = -xi``). Its uncertainty comes from a parametric
     bootstrap: ``B`` samples of size ``n`` drawn from the fitted model are refitted, and the
     percentile interval of the bootstrap estimates of ``P(Y > u)`` (or the return level) is
     reported. Per-run maxima are maxima over a run's duration, so the fitted ``F`` is the
@@ -52,7 +52,6 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 import xarray as xr
-from scipy import stats
 
 from ..errors import SpecError
 
@@ -105,12 +104,22 @@ def text_array(values) -> np.ndarray:
 
 def nominal_mask(ds: xr.Dataset) -> np.ndarray:
     """True for nominal runs (design.csv ``sample == -1``, written when ``include_nominal``)."""
-    if "sample" in ds and ds["sample"].dims == ("run",):
-        try:
-            return np.asarray(ds["sample"].values).astype(float) < 0
-        except (TypeError, ValueError):
-            pass
-    return np.zeros(ds.sizes["run"], dtype=bool)
+    def compute():
+        var = ds.variables.get("sample")
+        if var is not None and var.dims == ("run",):
+            try:
+                return np.asarray(var.values).astype(float) < 0
+            except (TypeError, ValueError):
+                pass
+        return np.zeros(ds.sizes["run"], dtype=bool)
+
+    return memoised(ds, ("nominal",), "sample" if "sample" in ds.variables else None, compute).copy()
+
+
+def status_text(ds: xr.Dataset) -> np.ndarray:
+    """The runs' ``status`` as ``str`` (:func:`text_array`), computed once per Dataset inside
+    :func:`cached_analysis`; callers get their own copy."""
+    return memoised(ds, ("status",), "status", lambda: text_array(ds.variables["status"].values)).copy()
 
 
 _MEMO: dict[int, tuple] = {}
@@ -147,9 +156,20 @@ def memoised(ds: xr.Dataset, key: tuple, name: str | None, compute):
     return value
 
 
+#: rows per block of :func:`reduce_all` (about 8 MB of float64 at once: temporaries stay in cache)
+REDUCE_BLOCK_BYTES = 8 << 20
+
+
 def reduce_all(arr: np.ndarray, metric: str) -> np.ndarray:
+    """:func:`reduce_time` of every row of ``arr`` (run, time), a block of rows at a time (each row
+    is reduced on its own, so the values are those of one call on the whole array)."""
+    if not arr.size:
+        return np.zeros(arr.shape[0])
+    rows = max(1, REDUCE_BLOCK_BYTES // max(1, arr[0].nbytes))
     with np.errstate(all="ignore"):  # rows of failed runs are NaN and never used
-        return reduce_time(arr, metric, axis=1) if arr.size else np.zeros(arr.shape[0])
+        if rows >= arr.shape[0]:
+            return reduce_time(arr, metric, axis=1)
+        return np.concatenate([reduce_time(arr[i:i + rows], metric, axis=1) for i in range(0, arr.shape[0], rows)])
 
 
 def finite_rows(ds: xr.Dataset, name: str) -> np.ndarray:
@@ -191,13 +211,13 @@ def valid_runs(
             excluded["nominal"] = tuple(int(r) for r in runs[nom])
             keep &= ~nom
     if "status" in ds:
-        status = text_array(ds["status"].values)
+        status = status_text(ds)
         for reason in sorted(set(status[keep]) - {"done"}):
             bad = keep & (status == reason)
             excluded[reason] = tuple(int(r) for r in runs[bad])
             keep &= ~bad
     if variables is None:
-        names = [str(v) for v in ds.data_vars if "time" in ds[v].dims and "run" in ds[v].dims]
+        names = _channel_names(ds)
     else:
         names = [variables] if isinstance(variables, str) else list(variables)
     finite = np.ones(runs.size, dtype=bool)
@@ -213,7 +233,8 @@ def valid_runs(
 
 
 def _channel_names(ds: xr.Dataset) -> list[str]:
-    return [str(v) for v in ds.data_vars if "time" in ds[v].dims and "run" in ds[v].dims]
+    coords = set(ds.coords)  # data variables, in store order, from their Variables (no DataArray built per name)
+    return [str(k) for k, var in ds.variables.items() if k not in coords and "time" in var.dims and "run" in var.dims]
 
 
 def channel_names(ds: xr.Dataset) -> list[str]:
@@ -321,7 +342,8 @@ def group_columns(ds: xr.Dataset) -> list[str]:
 def _label_values(ds: xr.Dataset, col: str) -> np.ndarray:
     from ..results.store import label_values
 
-    return label_values(ds, col)
+    name = f"{col}_label" if f"{col}_label" in ds.variables else col
+    return memoised(ds, ("label", col), name, lambda: label_values(ds, col)).copy()
 
 
 def run_groups(ds: xr.Dataset) -> list[tuple[str, np.ndarray]]:
@@ -383,9 +405,21 @@ def nominal_run(ds: xr.Dataset, runs_subset=None) -> int | None:
     if runs_subset is not None:
         mask &= np.isin(np.asarray(ds["run"].values), np.asarray(runs_subset))
     if "status" in ds:
-        mask &= text_array(ds["status"].values) == "done"
+        mask &= status_text(ds) == "done"
     idx = np.flatnonzero(mask)
     return int(ds["run"].values[idx[0]]) if idx.size else None
+
+
+def run_row(ds: xr.Dataset, name: str, run) -> np.ndarray:
+    """The values of variable ``name`` (dims ``run``, ...) for the run with coordinate value ``run``
+    (``ds[name].sel(run=run).values`` without building DataArrays)."""
+    runs = memoised(ds, ("runs",), None, lambda: np.asarray(ds["run"].values))
+    pos = np.flatnonzero(runs == run)
+    if not pos.size:
+        raise KeyError(run)
+    var = ds.variables[name]
+    axis = var.dims.index("run")
+    return np.asarray(var.values)[(slice(None),) * axis + (int(pos[0]),)]  # a view of the run's values
 
 
 def finite_values(values) -> tuple[np.ndarray, int]:
@@ -411,7 +445,9 @@ def wilson_interval(k: int, n: int, conf: float = 0.95) -> tuple[float, float]:
     conf = _check_conf(conf)
     if n <= 0:
         return (0.0, 1.0)
-    z = float(stats.norm.ppf(0.5 + conf / 2.0))
+    from scipy.special import ndtri  # the standard normal quantile (scipy.stats.norm.ppf is this)
+
+    z = float(ndtri(0.5 + conf / 2.0))
     p = k / n
     denom = 1.0 + z * z / n
     centre = (p + z * z / (2.0 * n)) / denom
@@ -426,9 +462,11 @@ def clopper_pearson_interval(k: int, n: int, conf: float = 0.95) -> tuple[float,
     conf = _check_conf(conf)
     if n <= 0:
         return (0.0, 1.0)
+    from scipy.special import betaincinv  # the beta quantile (the same values as scipy.stats.beta.ppf)
+
     alpha = 1.0 - conf
-    lo = 0.0 if k == 0 else float(stats.beta.ppf(alpha / 2.0, k, n - k + 1))
-    hi = 1.0 if k == n else float(stats.beta.ppf(1.0 - alpha / 2.0, k + 1, n - k))
+    lo = 0.0 if k == 0 else float(betaincinv(k, n - k + 1, alpha / 2.0))
+    hi = 1.0 if k == n else float(betaincinv(k + 1, n - k, 1.0 - alpha / 2.0))
     return (lo, hi)
 
 
@@ -537,9 +575,7 @@ class ExtremeFit:
 
     @property
     def dist(self):
-        if self.model == "gumbel":
-            return stats.gumbel_r(loc=self.loc, scale=self.scale)
-        return stats.genextreme(-self.shape, loc=self.loc, scale=self.scale)
+        return _dist(self.model, self.loc, self.scale, self.shape)
 
     def exceedance(self, threshold: float) -> float:
         """Model ``P(Y > threshold)`` (survival function)."""
@@ -700,9 +736,48 @@ def gumbel_mle(samples) -> tuple[np.ndarray, np.ndarray]:
     return loc.reshape(shape), s.reshape(shape)
 
 
+class Gumbel:
+    """The Gumbel (maximum) distribution with location ``loc`` and scale ``scale`` (arrays
+    broadcast): ``F(y) = exp(-exp(-z))``, ``z = (y - loc) / scale``. The methods of a frozen
+    ``scipy.stats.gumbel_r`` that the tail model uses, with the same arithmetic (so the same
+    values to the last bit for finite arguments), without importing ``scipy.stats`` (0.4 s) --
+    the report's default tail model is this one."""
+
+    def __init__(self, loc, scale):
+        self.loc, self.scale = loc, scale
+
+    def _z(self, y):
+        return np.asarray((np.asarray(y, dtype=float) - self.loc) / self.scale)
+
+    def cdf(self, y):
+        return np.exp(-np.exp(-self._z(y)))
+
+    def sf(self, y):
+        from scipy.special import expm1
+
+        return -expm1(-np.exp(-self._z(y)))
+
+    def logpdf(self, y):
+        z = self._z(y)
+        return -z - np.exp(-z) - np.log(self.scale)
+
+    def ppf(self, q):
+        return -np.log(-np.log(np.asarray(q, dtype=float))) * self.scale + self.loc
+
+    def isf(self, p):
+        return -np.log(-np.log1p(-np.asarray(p, dtype=float))) * self.scale + self.loc
+
+    def rvs(self, size=None, random_state=None):
+        """Draws by inverting uniform variates of ``random_state`` (a numpy Generator)."""
+        u = random_state.uniform(size=size)
+        return -np.log(-np.log(u)) * self.scale + self.loc
+
+
 def _dist(model: str, loc: float, scale: float, shape: float):
     if model == "gumbel":
-        return stats.gumbel_r(loc=loc, scale=scale)
+        return Gumbel(loc, scale)
+    from scipy import stats
+
     return stats.genextreme(-shape, loc=loc, scale=scale)
 
 
@@ -710,6 +785,8 @@ def _fit_params(y: np.ndarray, model: str, start: tuple[float, float, float] | N
     if model == "gumbel":
         loc, scale = gumbel_mle(y)
         return float(loc), float(scale), 0.0
+    from scipy import stats
+
     if start is not None:
         c, loc, scale = stats.genextreme.fit(y, -start[2], loc=start[0], scale=start[1])
     else:

@@ -220,7 +220,7 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
                 for p in plot_channel(ds, ch, figs, pct, max_runs, writer=writer):
                     parts.append(f'<img src="figures/{html.escape(p.name, quote=True)}" alt="{html.escape(p.stem, quote=True)}">')
         if idx.size:
-            sc = run_scalars(ds, ch)
+            sc = run_scalars(ds, ch, keys=("peak", "rms"))  # the two the table shows
             rows = []
             for label, gruns in groups:
                 gi = idx[np.isin(np.asarray(ds["run"].values)[idx], gruns)]
@@ -291,8 +291,8 @@ class _Analysis:
                 _FORKED["ds"] = ds
                 self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
                 self.future = self.pool.submit(_forked_sections, cfg, str(writer.out_dir), str(writer.html_dir),
-                                               writer.mode, ("fatigue", "reliability"))
-                self.here = ("sensitivity", "compare")
+                                               writer.mode, ("fatigue", "reliability", "compare"))
+                self.here = ("sensitivity",)  # the comparison's damage ratios reuse the fork's fatigue pass
             except (OSError, ValueError, ImportError):
                 self.pool = self.future = None
             finally:

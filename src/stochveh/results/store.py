@@ -58,10 +58,54 @@ from ..errors import StoreError
 
 _ARRAYS: dict[tuple[str, int], Any] = {}
 
+#: codec of the runs' chunks in new stores. Float64 histories barely compress (zstd saved 15 %);
+#: what matters is the decoding speed, since every report and export reads every chunk. Blosc's
+#: byte shuffle + LZ4 is smaller *and* 4-5 x faster to decode than the zstd of earlier stores
+#: (docs/analysis.md, "Store codec"). Stores keep the codec they were made with (it is in
+#: ``data/zarr.json``; :func:`chunk_codec` recognises it from a chunk for ``stochveh repair``).
+DEFAULT_CODEC = "blosc-lz4"
+CODECS = ("blosc-lz4", "zstd")
+
+
+def data_compressors(codec: str = DEFAULT_CODEC):
+    """The zarr compressors of the ``data`` array for ``codec`` (one of :data:`CODECS`)."""
+    from zarr.codecs import BloscCodec, ZstdCodec
+
+    if codec == "blosc-lz4":
+        return [BloscCodec(cname="lz4", clevel=5, shuffle="shuffle", typesize=8)]
+    if codec == "zstd":  # stores written before blosc-lz4 (zarr's default: zstd level 0)
+        return [ZstdCodec(level=0, checksum=False)]
+    raise StoreError(f"unknown store codec {codec!r} (one of {', '.join(CODECS)})")
+
+
+def chunk_codec(store: Path) -> str | None:
+    """The codec of an existing run chunk of ``store`` (``results.zarr``), read from the chunk's
+    first bytes: a zstd frame starts with the magic number 0xFD2FB528, a Blosc buffer with its
+    16-byte header (format version 2, compressed size = the file size); None when there is no
+    chunk or it is neither (then :data:`DEFAULT_CODEC` applies)."""
+    base = Path(store) / "data" / "c"
+    if not base.is_dir():
+        return None
+    for run_dir in base.iterdir():
+        chunk = run_dir / "0" / "0"
+        try:
+            with open(chunk, "rb") as fh:
+                head = fh.read(16)
+            size = chunk.stat().st_size
+        except OSError:
+            continue
+        if head[:4] == b"\x28\xb5\x2f\xfd":
+            return "zstd"
+        if len(head) == 16 and head[0] == 2 and int.from_bytes(head[12:16], "little") == size:
+            return "blosc-lz4"
+    return None
+
 
 def create_store(path: Path, n_runs: int, channels: list[dict], time: np.ndarray, factor_names: list[str],
-                 design: np.ndarray, unit_design: np.ndarray, attrs: dict, applied: dict | None = None) -> None:
-    """Create the store (coordinator, once). Existing stores are left untouched."""
+                 design: np.ndarray, unit_design: np.ndarray, attrs: dict, applied: dict | None = None,
+                 codec: str = DEFAULT_CODEC) -> None:
+    """Create the store (coordinator, once). Existing stores are left untouched. ``codec``: the
+    compression of the runs' chunks (:data:`CODECS`; :func:`data_compressors`)."""
     import zarr
 
     path = Path(path)
@@ -75,7 +119,7 @@ def create_store(path: Path, n_runs: int, channels: list[dict], time: np.ndarray
     root = zarr.open_group(str(tmp), mode="w", zarr_format=3)
     n_ch, n_t = len(channels), int(time.size)
     data = root.create_array("data", shape=(n_runs, n_ch, n_t), chunks=(1, n_ch, n_t), dtype="float64",
-                             fill_value=np.nan, dimension_names=("run", "channel", "time"))
+                             fill_value=np.nan, dimension_names=("run", "channel", "time"), compressors=data_compressors(codec))
     del data
     t = root.create_array("time", shape=(n_t,), chunks=(max(n_t, 1),), dtype="float64", dimension_names=("time",))
     t[:] = time
@@ -176,6 +220,18 @@ def check_block(arr, index: int, checksum: str | None) -> tuple[np.ndarray | Non
     """(block, "") when run ``index``'s chunk reads back with ``checksum``; else (None, reason)."""
     if not checksum:
         return None, "no checksum recorded"
+    meta = _direct_meta(arr)
+    if meta is not None and len(meta.shape) == 3:  # our layout: decoded here (a torn Blosc chunk is refused, not decoded)
+        from .chunkio import ChunkError, read_chunk
+
+        block = np.empty(meta.chunks[1:], dtype=np.float64)
+        try:
+            read_chunk(meta, (int(index), 0, 0), block)
+        except ChunkError as exc:
+            return None, f"its results chunk cannot be read ({exc})"
+        if block_checksum(block) != checksum:
+            return None, "its results chunk fails its checksum (torn, lost or altered)"
+        return block, ""
     try:
         block = np.asarray(arr[index])
     except Exception as exc:  # noqa: BLE001 - a torn chunk fails to decompress
@@ -183,6 +239,18 @@ def check_block(arr, index: int, checksum: str | None) -> tuple[np.ndarray | Non
     if block_checksum(block) != checksum:
         return None, "its results chunk fails its checksum (torn, lost or altered)"
     return block, ""
+
+
+def _direct_meta(arr):
+    """The :mod:`~stochveh.results.chunkio` metadata of a zarr array opened from a local folder
+    (None when it is not the simple layout or not local: then zarr decodes)."""
+    from .chunkio import read_meta
+
+    try:
+        folder = Path(arr.store_path.store.root) / arr.store_path.path
+        return read_meta(folder)
+    except Exception:  # noqa: BLE001 - not a local store, odd metadata: zarr reads it
+        return None
 
 
 # -- done records: the catalog's "done" facts, kept with each run ------------------------------
@@ -368,7 +436,35 @@ def _read_verified(zpath: Path, rows: list[dict], n_runs: int) -> np.ndarray | N
     """Every chunk in one read (zarr decodes them concurrently), then each done row checked
     against its checksum exactly as :func:`verify_rows` does (a bad one turns ``damaged``); rows
     of runs that are not done are NaN. ``None`` when the read fails (a torn chunk does not
-    decode): the caller then reads run by run, so one bad chunk cannot hide the others."""
+    decode): the caller then reads run by run, so one bad chunk cannot hide the others.
+
+    A store of the simple layout (:mod:`~stochveh.results.chunkio`) is decoded chunk by chunk
+    straight into the result, each chunk checked as it is decoded; others go through zarr."""
+    from .chunkio import read_meta, read_runs
+
+    meta = read_meta(zpath / "data")
+    if meta is not None and len(meta.shape) == 3 and meta.chunks == (1, *meta.shape[1:]):
+        data = np.empty(meta.shape, dtype=np.float64)
+        done = np.zeros(meta.shape[0], dtype=bool)
+        jobs = []
+        for row in rows:
+            i = row["idx"]
+            if row["status"] != "done" or i >= meta.shape[0]:
+                continue
+            if not row["checksum"]:
+                row["status"] = "damaged"
+                row["error"] = "no checksum recorded; `stochveh resume` runs it again"
+                continue
+            jobs.append((i, row["checksum"]))
+            done[i] = True
+        bad = read_runs(meta, data, jobs)
+        for row in rows:
+            why = bad.get(row["idx"]) if row["status"] == "done" else None
+            if why:
+                row["status"] = "damaged"
+                row["error"] = f"{why}; `stochveh resume` runs it again"
+        data[~done] = np.nan
+        return data
     try:
         data = np.asarray(open_data(zpath)[:], dtype=np.float64)
         if not data.flags.writeable:
@@ -395,10 +491,71 @@ def verify_run(path: Path, index: int, checksum: str | None) -> bool:
     """True when run ``index``'s chunk reads back with the recorded checksum."""
     if not checksum:
         return False
-    try:
-        return block_checksum(read_run(path, index)) == checksum
+    try:  # through check_block: a torn Blosc chunk is refused, never decoded
+        return check_block(open_data(Path(path)), index, checksum)[0] is not None
     except Exception:
         return False
+
+
+#: xarray's duck-array modules (:func:`lazy_duck_arrays`) and the module that defines each one's array type
+_DUCK_MODULES = {"dask": "dask.array", "pint": "pint", "cupy": "cupy", "sparse": "sparse", "cubed": "cubed"}
+
+
+def lazy_duck_arrays() -> None:
+    """Keep xarray from importing dask and pint just to ask whether an array is one of theirs.
+
+    xarray (2026.9) asks ``isinstance(data, dask.array.Array)`` (and pint's ``Quantity``, cupy's,
+    sparse's ...) whenever it wraps or converts an array, importing each installed module for
+    that -- ``dask.array`` 0.5 s with scipy.fft, ``pint`` 0.4 s -- and imports ``dask`` to ask
+    whether an index's values are a dask collection (0.2 s): every report and export paid about
+    a second for arrays that are plain numpy. An object can only be an instance of a module's
+    type once that module is imported, so the answers are the same when the checks look at
+    ``sys.modules`` first: this puts lazy entries in xarray's cache of duck-array modules (the
+    real entry is made as soon as the module is imported, or anything but the array type is
+    asked) and wraps the collection check the same way. Modules already imported are left as
+    they are, and nothing changes when xarray's internals are not the expected ones (then it is
+    only slower)."""
+    import sys
+
+    try:
+        from xarray.namedarray import pycompat, utils
+    except ImportError:
+        return
+    cache = getattr(pycompat, "_cached_duck_array_modules", None)
+    real = getattr(pycompat, "DuckArrayModule", None)
+    if not isinstance(cache, dict) or real is None:
+        return
+    check = getattr(utils, "is_dask_collection", None)
+    if "dask" not in sys.modules and callable(check) and not getattr(check, "stochveh_lazy", False):
+        def is_dask_collection(x, _check=check):  # dask.base's check once dask is imported
+            return "dask" in sys.modules and _check(x)
+
+        is_dask_collection.stochveh_lazy = True
+        utils.is_dask_collection = is_dask_collection
+
+    class _Lazy:
+        def __init__(self, mod: str, where: str):
+            self.mod, self.where = mod, where
+
+        def _resolve(self):
+            entry = real(self.mod)
+            cache[self.mod] = entry
+            return entry
+
+        @property
+        def type(self):
+            if self.where not in sys.modules:
+                return ()
+            return self._resolve().type
+
+        def __getattr__(self, name):  # module, version, available: the real entry
+            if name.startswith("__"):
+                raise AttributeError(name)
+            return getattr(self._resolve(), name)
+
+    for mod, where in _DUCK_MODULES.items():
+        if mod not in cache and mod not in sys.modules:
+            cache[mod] = _Lazy(mod, where)
 
 
 def open_study(path):
@@ -420,14 +577,31 @@ def open_study(path):
 
             raise SpecError(study_dir, "", "a study folder made by `stochveh run` or `stochveh prepare` (no study.json)")
         raise StoreError(f"{study_dir}: no results.zarr (`stochveh repair {study_dir}` creates it, then `stochveh resume`)")
-    open_data(zpath)  # unreadable metadata of the data array: one line naming its file
+    from .chunkio import read_meta, read_whole
+
     try:
-        raw = xr.open_zarr(str(zpath), consolidated=False, chunks=None, zarr_format=3)
-        attrs = dict(raw.attrs)
+        data_arr = read_meta(zpath / "data")  # our simple layout: read without zarr (chunkio)
+    except (OSError, ValueError):
+        data_arr = None
+    if data_arr is None:
+        data_arr = open_data(zpath)  # unreadable metadata of the data array: one line naming its file
+    lazy_duck_arrays()
+    try:  # the group's attributes and the small arrays (xarray's open_zarr costs 0.25 s more)
+        attrs = dict(json.loads((zpath / "zarr.json").read_bytes())["attributes"])
         channels = attrs.pop("channels")
         factors = attrs.pop("factors")
-        n_runs = raw.sizes["run"]
-        time_values, design_values, unit_values = raw["time"].values, raw["design"].values, raw["unit_design"].values
+        n_runs = int(data_arr.shape[0])
+        small = {}
+        for name in ("time", "design", "unit_design"):
+            small[name] = read_whole(zpath / name)
+            if small[name] is None:
+                import zarr
+
+                small[name] = np.asarray(zarr.open_array(str(zpath / name), mode="r")[:])
+        time_values, design_values, unit_values = small["time"], small["design"], small["unit_design"]
+        if time_values.shape != (data_arr.shape[2],) or design_values.shape != (n_runs, len(factors)) \
+                or unit_values.shape != design_values.shape or len(channels) != data_arr.shape[1]:
+            raise ValueError("the arrays' shapes do not agree")
     except Exception as exc:  # noqa: BLE001 - unreadable metadata: one line, what to do
         raise StoreError(f"{zpath}: the store's metadata cannot be read ({_short(exc)}); the results are kept — "
                          f"`stochveh repair {study_dir}` rewrites it from study.json") from None
@@ -591,12 +765,19 @@ def _label_design(ds, zpath: Path, study_dir: Path, manifest: dict, factors: lis
 def _applied_values(zpath: Path, study_dir: Path, manifest: dict, n_runs: int):
     """(values, parameter paths, units, factor names) from the store's ``applied`` array, or
     for stores written before it existed from ``runs/<id>/run.toml``; None without factors."""
-    import zarr
+    from .chunkio import read_meta, read_whole
 
     try:
-        arr = zarr.open_array(str(zpath / "applied"), mode="r")
-        at = dict(arr.attrs)
-        return np.asarray(arr[:], dtype=float), list(at["parameters"]), list(at["units"]), list(at["factors"])
+        meta = read_meta(zpath / "applied")
+        vals = read_whole(zpath / "applied") if meta is not None else None
+        if vals is not None:
+            at = meta.attrs
+        else:
+            import zarr
+
+            arr = zarr.open_array(str(zpath / "applied"), mode="r")
+            at, vals = dict(arr.attrs), np.asarray(arr[:], dtype=float)
+        return vals, list(at["parameters"]), list(at["units"]), list(at["factors"])
     except Exception:  # noqa: BLE001 - older store: rebuild from the run specs
         pass
     facs = manifest.get("factors", [])
