@@ -285,3 +285,22 @@ def test_report_in_two_processes_equals_report_in_one(study):
 
     one, two = snapshot(1), snapshot(2)
     assert one[0] == two[0] and one[1] == two[1] and len(one[1]) >= 1
+
+
+def test_report_reads_the_template_hooks_from_study_json(study):
+    """study.json records what the report needs from the template (its own sections, its default
+    analysis channels), so a quarter-car report does not import the template and its kernels."""
+    import json
+    import subprocess
+    import sys
+
+    _, out, _ = study
+    hooks = json.loads((out / "study.json").read_text())["template_hooks"]
+    from stochveh.vehicles import get_template
+
+    tpl = get_template("quarter_car")
+    assert hooks == {"report_sections": hasattr(tpl, "report_sections"), "analysis_channels": tpl.analysis_channels(None)}
+    code = ("import sys; from stochveh.report.html import write_report; write_report(sys.argv[1], force=True); "
+            "print(sorted(m for m in sys.modules if m.startswith('stochveh.vehicles.')))")
+    res = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, check=True)
+    assert "stochveh.vehicles.quarter_car" not in res.stdout, res.stdout

@@ -194,13 +194,19 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         parts.append(f"<h2>Damaged results ({damaged.size})</h2><p>These runs are not done: their stored results fail "
                      "their checksum and are excluded below; <code>stochveh resume</code> runs them again.</p>"
                      + _table(["run", "reason"], [[int(i), ds["error"].values[i]] for i in damaged], "fail"))
-    try:
-        from ..vehicles.base import get_template
+    hooks = manifest.get("template_hooks")
+    tpl = None
+    if isinstance(hooks, dict) and not hooks.get("report_sections"):  # study.json says all the report needs
+        default_channels = hooks.get("analysis_channels")
+    else:
+        try:
+            from ..vehicles.base import get_template
 
-        tpl = get_template(manifest["template"])
-    except Exception:  # noqa: BLE001 - a template that cannot be loaded here only loses its own section
-        tpl = None
-    analysis = _Analysis.start(ds, manifest, tpl, figs, writer) if counts["done"] else None
+            tpl = get_template(manifest["template"])
+        except Exception:  # noqa: BLE001 - a template that cannot be loaded here only loses its own section
+            tpl = None
+        default_channels = getattr(tpl, "analysis_channels", lambda _p: None)(None) if tpl is not None else None
+    analysis = _Analysis.start(ds, manifest, default_channels, figs, writer) if counts["done"] else None
     # channels ---------------------------------------------------------------------------------
     parts.append("<h2>Channels</h2>")
     groups = run_groups(ds)
@@ -299,14 +305,14 @@ class _Analysis:
                 _FORKED.clear()
 
     @classmethod
-    def start(cls, ds, manifest, tpl, figs, writer):
+    def start(cls, ds, manifest, default_channels, figs, writer):
         try:
             from ..analysis.sections import report_sections  # noqa: F401
         except ModuleNotFoundError:
             return None
         cfg = dict(manifest.get("analysis") or {})
-        if "channels" not in cfg and tpl is not None:  # the template's default analysis channels
-            picked = [c for c in (getattr(tpl, "analysis_channels", lambda _p: None)(None) or []) if c in ds]
+        if "channels" not in cfg and default_channels:  # the template's default analysis channels
+            picked = [c for c in default_channels if c in ds]
             if picked:
                 cfg["channels"] = picked
         cfg["html_dir"] = str(figs.parent)

@@ -75,6 +75,17 @@ def _channels(spec: StudySpec) -> list[dict]:
     return [{"name": c.name, "unit": c.unit, "description": c.description} for c in chans]
 
 
+def _template_hooks(spec: StudySpec) -> dict:
+    """What the report needs from the template, recorded in study.json so that a report does not
+    import the template (for the quarter car that is numba and scipy.linalg, 0.2 s): whether it
+    adds report sections of its own, and its default analysis channels."""
+    from ..spec.study import resolve_template
+
+    tpl = resolve_template(spec.template, spec.file)
+    pick = getattr(tpl, "analysis_channels", None)
+    return {"report_sections": hasattr(tpl, "report_sections"), "analysis_channels": pick(None) if pick else None}
+
+
 def _n_time(runs: list[RunSpec]) -> tuple[int, float]:
     n, rate = 1, 0.0
     for rs in runs:
@@ -232,7 +243,7 @@ def _prepare(spec: StudySpec, runs: list[RunSpec], out_dir: Path, force: bool) -
         "source": str(spec.file.resolve()), "overrides": {k: cli_value_text(v) for k, v in spec.overrides.items()},
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "outputs": spec.raw.outputs.model_dump(),
         "execution": spec.raw.execution.model_dump(), "analysis": spec.raw.analysis,
-        "description": spec.raw.description,
+        "description": spec.raw.description, "template_hooks": _template_hooks(spec),
     }
     (out_dir / "cache").mkdir(exist_ok=True)
     atomic_write(mpath, json.dumps(manifest, indent=1, default=str))
