@@ -237,6 +237,8 @@ def test_grouped_sobol_and_morris_tables_and_first_group_spec(tmp_path, method):
     (name, spec), = _specs(tmp_path / "figures").items()
     _valid(spec)
     first = res.isel(group=0)
+    # each group's design runs (its nominal run is not one; Morris: runs, not trajectories)
+    assert [int(v) for v in res["n_runs"].values] == [ds.sizes["run"] // 2 - 1] * 2
     if method == "saltelli":
         assert name == "sensitivity_sobol_y" and "Sobol&#x27; S1, ST by group" in page
         s1, st = (res[k].transpose("group", "factor").values for k in ("S1", "ST"))

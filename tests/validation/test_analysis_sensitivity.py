@@ -140,6 +140,7 @@ def test_morris_linear_function_elementary_effects():
     y2[7] = np.nan
     r2 = morris_indices(u, y2, num_levels=p, n_boot=100)
     assert r2.attrs["n_trajectories_dropped"] == 1 and r2.attrs["n_trajectories"] == 29
+    assert res.attrs["n"] == 30 * (d + 1) and r2.attrs["n"] == 29 * (d + 1)  # runs used, not trajectories
     np.testing.assert_allclose(r2["mu_star"].values, np.abs(c) * (p - 1) / p, atol=1e-12)
 
 

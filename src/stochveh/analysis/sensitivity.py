@@ -416,6 +416,7 @@ def morris_indices(
         },
         coords={"factor": problem["names"]},
         attrs={
+            "n": int(keep.sum()),  # runs used: whole trajectories of d + 1 runs
             "n_trajectories": int(ok_traj.sum()),
             "n_trajectories_dropped": n_drop,
             "n_excluded": int((~np.isfinite(y)).sum()),
@@ -605,7 +606,7 @@ def sensitivity_from_study(
     for i, (label, gruns) in enumerate(groups):
         pos, _ = design_rows(ds, i)
         r = _analyse_rows(ds, names, yv, pos, **kw)
-        r["n_runs"] = ((), int(r.attrs.get("n", r.attrs.get("n_trajectories", 0))))
+        r["n_runs"] = ((), int(r.attrs["n"]))
         parts.append(r)
         summaries.append(f"{label}: {_summary(ds, channel, metric, time, y, gruns)}")
     out = xr.concat(parts, dim=xr.DataArray([g[0] for g in groups], dims="group", name="group"),
