@@ -256,7 +256,7 @@ def report(study_dir: Annotated[Path, typer.Argument(help="Study folder")],
     from .report.html import write_report
 
     if figures is not None and figures not in ("interactive", "png", "both"):
-        raise SpecError(f"--figures {figures!r}: expected interactive, png or both")
+        raise SpecError("<command line>", "--figures", "interactive, png or both", figures)
     typer.echo(f"report: {write_report(study_dir, force=force, figures=figures)}")
 
 

@@ -99,7 +99,7 @@ class FigureWriter:
 
     def __init__(self, out_dir: Path, html_dir: Path | None = None, jobs: int | None = None, mode: str = "png"):
         if mode not in self.MODES:
-            raise SpecError(f"figures = {mode!r}: expected one of {', '.join(self.MODES)}")
+            raise SpecError("<report>", "figures", ", ".join(self.MODES), mode)
         self.mode = mode
         if mode != "interactive":
             report_style()
