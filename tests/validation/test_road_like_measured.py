@@ -139,11 +139,9 @@ def _known(reason):
                                                "20-realisation mean scatters by sd 0.062 / 0.033 / 0.057, so an unbiased "
                                                "family meets 10 % in all three octaves with 20 realisations 8 times in 10")),
     "horstwalde",
-    pytest.param("horstwalde_trend", marks=_known("with the trend, the 0.2 and 0.4 cycles/m octaves come out 0.64 and "
-                                                  "0.85: trend H z and measured residual (1 - H) z are coherent where the "
-                                                  "low-pass H is neither 0 nor 1, the measured PSD holds their cross term "
-                                                  "2 H (1 - H) |Z|^2 and an independently synthesised residual does not "
-                                                  "(octave means of H^2 + (1 - H)^2 for a flat spectrum: 0.54 and 0.81)"))])
+    # with the trend-residual cross term as a Gaussian component (trend_cross_statistics); before it the 0.2 and
+    # 0.4 cycles/m octaves came out 0.64 and 0.85
+    "horstwalde_trend"])
 def test_mean_psd_within_10_percent_in_every_octave_band(key):
     _check_psd(*family(key))
 

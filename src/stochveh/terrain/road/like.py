@@ -59,13 +59,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.stats import norm
 
 from .grid import GridOptions, RegularGridRoad
-from .statistics import ACTIVE_ENVELOPE, RoadStatistics
+from .statistics import ACTIVE_ENVELOPE, RoadStatistics, segment_psd
 from .synthesis import COHERENCE_PRESETS, TargetPsd, TopographySpec, fft_period, centreline, synthesize_tracks
 
 _K_TERMS = 60
@@ -537,16 +537,54 @@ class GridCoherence:
         return np.interp(n, self.nu, at_b)
 
 
+def trend_cross_statistics(stats: RoadStatistics) -> RoadStatistics | None:
+    """Statistics of the part of the measured PSD that neither the trend nor the residual
+    carries: their cross term, as the second, Gaussian component of the stochastic part of a
+    family with the measured trend (``None`` when it has no power).
+
+    The Welch estimate is quadratic in the heights: for ``z = T + R`` (trend, residual),
+    ``W(z) = W(T) + W(R) + 2 Re C(T, R)``, C the cross-spectrum of the two records (the
+    segments' windowed spectra, :func:`~.statistics.segment_psd`). T and R are two filterings
+    of the same heights, coherent where the trend's low-pass is neither 0 nor 1, and inside a
+    Welch segment that holds a step or a ramp corner the smooth trend and the sharp residual
+    are coherent too: on the Horstwalde track 2 Re C is 40 % of W(z) in the 0.2 cycles/m octave
+    and 23 % in the 0.4 one. A residual synthesised independently of the (deterministic) trend
+    has no such term, so the family ``T + R'`` carries ``W(T) + E W(R')`` only. The missing
+    power ``2 Re C = W(z) - W(T) - W(R)`` is a difference of deterministic quantities, all
+    estimated by the same estimator (no difference of estimates of independent records): it
+    is synthesised as an independent Gaussian field with this PSD (its positive part, inside
+    the fitted band; below the band it would be a cancellation of the trend's power) and the
+    road's measured coherence and section envelope, because it lives where the trend's ramps
+    and the residual's corners meet, not at the residual's corners only. The residual keeps
+    its own statistics (PSD, marginal, coherence, envelope)."""
+    res = stats.residual
+    if res is None or stats.trend is None:
+        raise ValueError("the statistics carry no trend")
+    nper = int(round(stats.segment_length / stats.du))
+    w_t = segment_psd(stats.trend, stats.du, nper)
+    if w_t.shape != stats.psd.shape or res.psd.shape != stats.psd.shape:
+        raise ValueError("the trend, the residual and the road must share the Welch frequencies")
+    lo, hi = stats.band
+    tol = 1e-9 * float(stats.n[-1])
+    inside = (stats.n >= lo - tol) & (stats.n <= hi + tol)
+    cross = np.where(inside, stats.psd - w_t - res.psd, 0.0)
+    if not np.any(cross > 0):
+        return None
+    # the table needs positive values (the deconvolution keeps zeros at zero)
+    psd = np.maximum(cross, 1e-12 * float(np.max(cross)))
+    return replace(stats, name=f"{stats.name}-trend-residual-cross", psd=psd, trend=None, residual=None)
+
+
 def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
     """A realisation statistically equivalent to ``stats`` (module docstring); deterministic in
     ``(stats, spec, seed)`` (int or SeedSequence)."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    s_rough, s_topo = ss.spawn(2)
+    s_rough, s_topo, s_cross = ss.spawn(3)  # the first two as without the cross term's stream
     if spec.trend not in ("measured", "none"):
         raise ValueError(f"trend must be 'measured' or 'none', got {spec.trend!r}")
     whole = stats
     if spec.trend == "measured" and stats.residual is not None and stats.trend is not None:
-        stats = stats.residual  # synthesise the stochastic residual; the measured trend is added below
+        stats = stats.residual  # synthesise the stochastic residual; the cross term and the measured trend are added below
     length = float(spec.length or stats.length)
     du = float(spec.du or stats.du)
     offsets = stats.offsets if spec.offsets is None else np.atleast_1d(np.asarray(spec.offsets, float))
@@ -636,6 +674,11 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
         ramp = np.clip((s - spec.lead_in) / spec.lead_in, 0.0, 1.0)
         z *= (0.5 - 0.5 * np.cos(np.pi * ramp))[:, None]
     if stats is not whole:
+        cross = trend_cross_statistics(whole)
+        if cross is not None:  # the trend-residual cross term: an independent Gaussian component
+            part = make_like(cross, replace(spec, length=length, du=du, offsets=offsets, marginal="gaussian", trend="none",
+                                            topography=TopographySpec()), s_cross)
+            z += np.asarray(part.z)[:, np.argsort(np.argsort(offsets))]
         z += trend_at(whole, s, offsets)
     topo = spec.topography
     x = y = zr = None
@@ -650,4 +693,4 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
 
 __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
            "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
-           "section_kernel", "calibrate_envelope_for_estimator"]
+           "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics"]

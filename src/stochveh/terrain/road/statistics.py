@@ -173,6 +173,19 @@ def _segment_spectra(profiles: np.ndarray, nper: int):
     return x
 
 
+def segment_psd(profiles: np.ndarray, du: float, nper: int) -> np.ndarray:
+    """The averaged one-sided Welch PSD [m^3] of ``profiles`` (n_tracks, n_stations), as
+    :func:`road_statistics` estimates it (Hann segments of ``nper`` samples, 50 % overlap, each
+    segment's mean removed; no detrend here), at the frequencies ``rfftfreq(nper, du)[1:]``.
+    The estimate is a quadratic form of the heights, so for a split ``z = T + R`` it is
+    ``segment_psd(T) + segment_psd(R)`` plus twice the real cross-spectrum of T and R."""
+    x = _segment_spectra(np.atleast_2d(np.asarray(profiles, float)), int(nper))
+    g = 2.0 * float(du) * np.mean(np.abs(x) ** 2, axis=(0, 1))
+    if int(nper) % 2 == 0:
+        g[-1] *= 0.5
+    return g[1:]
+
+
 def _coherence(x: np.ndarray, offsets: np.ndarray):
     """(spacings, rho (n_spacings, n_freq), mean auto-spectrum) from segment spectra ``x``."""
     n_tr = offsets.size
@@ -607,4 +620,4 @@ def plot_statistics(stats: RoadStatistics, out_dir: str | Path, stem: str | None
 
 
 __all__ = ["RoadStatistics", "road_statistics", "export_statistics", "load_statistics", "plot_statistics",
-           "local_rms_envelope", "calibrate_envelope", "trend_of", "third_octave_bands", "band_average", "STATISTICS_FORMAT"]
+           "local_rms_envelope", "calibrate_envelope", "trend_of", "segment_psd", "third_octave_bands", "band_average", "STATISTICS_FORMAT"]
