@@ -24,9 +24,10 @@ import pytest
 
 from stochveh.terrain.road.files import load_road
 from stochveh.terrain.road.like import (LikeSpec, calibrate_envelope_for_estimator, lateral_correlation_matrices, make_like,
-                                       section_kernel, trend_at)
+                                       section_kernel, trend_at, trend_cross_statistics)
 from stochveh.terrain.road.synthesis import fft_period
-from stochveh.terrain.road.statistics import export_statistics, load_statistics, road_statistics
+from stochveh.terrain.road.psd import clean_profile
+from stochveh.terrain.road.statistics import export_statistics, load_statistics, road_statistics, segment_psd
 
 from pathlib import Path
 
@@ -163,8 +164,12 @@ def test_skewness_and_kurtosis_within_10_percent(key):
                                                "many frequencies so a bin's expected coherence is its neighbours', and at "
                                                "3-3.4 m a 20-realisation mean scatters by sd 0.07-0.13 > 0.05")),
     "horstwalde",
-    pytest.param("horstwalde_trend", marks=_known("0.08 at wide spacings in the lowest octave bands: the trend-residual "
-                                                  "cross term of the co-spectra, as for the PSD"))])
+    pytest.param("horstwalde_trend", marks=_known("0.083 (4.4 m, 0.8 cycles/m octave), where the trend carries < 1 % "
+                                                  "of the power: the residual's, not the cross term's (200-realisation "
+                                                  "mean 0.080, sd of a 20-mean <= 0.035); the residual's power sits in one "
+                                                  "or two Welch segments (n_eff 1.4) and the mean of the ratio estimates "
+                                                  "lies 0.04 below the ratio of the mean co- and auto-spectra that the "
+                                                  "synthesis targets"))])
 def test_coherence_within_0_05(key):
     _check_coherence(*family(key))
 
@@ -217,6 +222,36 @@ def test_belgian_block_coherence_limits():
     assert sd20[-1].max() > 0.05
 
 
+def test_horstwalde_trend_residual_cross_term_is_the_power_a_split_loses():
+    """What the trend family's second component rests on: the Welch estimate of the heights
+    z = T + R is W(T) + W(R) + 2 Re C(T, R), with the cross-spectrum C taken here by an independent
+    estimator (scipy.signal.csd, same window and segments), and that cross term -- the power an
+    independently synthesised residual lacks -- is what :func:`trend_cross_statistics` carries in
+    the fitted band; it is a large part of the low octaves (docs/roads.md: 40 % and 23 %)."""
+    from scipy.signal import csd
+
+    meas, _ = family("horstwalde_trend")
+    road = load_road(ROADS / "Horstwalde.crg", repair=True)
+    s = np.arange(road.nu) * road.du
+    z = np.array([clean_profile(road.along(s, off), road.du, spike_threshold=0.0, detrend=True) for off in meas.offsets])
+    nper = int(round(meas.segment_length / meas.du))
+    np.testing.assert_allclose(segment_psd(z, meas.du, nper), meas.psd, rtol=1e-10)
+    t, r = meas.trend, z - meas.trend
+    f, c = csd(t, r, fs=1.0 / meas.du, window="hann", nperseg=nper, noverlap=nper // 2, detrend="constant", axis=-1)
+    np.testing.assert_allclose(f[1:], meas.n, rtol=1e-12)
+    cross = 2.0 * np.real(c[:, 1:]).mean(axis=0)
+    np.testing.assert_allclose(segment_psd(t, meas.du, nper) + segment_psd(r, meas.du, nper) + cross, meas.psd,
+                               rtol=1e-9, atol=1e-12 * meas.psd.max())
+    part = trend_cross_statistics(meas)
+    lo, hi = meas.band
+    inside = (meas.n >= lo) & (meas.n <= hi)
+    # the component's PSD is the cross term (the residual's W(R) re-detrended: within 1e-3 of the band's power)
+    np.testing.assert_allclose(part.psd[inside], np.maximum(cross[inside], 0.0), atol=1e-3 * meas.psd[inside].max())
+    assert np.all(part.psd[~inside] <= 1e-12 * part.psd.max() * 1.0001)
+    low = inside & (meas.n < 0.2 * np.sqrt(2))
+    assert cross[low].mean() > 0.3 * meas.psd[low].mean()
+
+
 def test_rms_course_marginal_is_not_gaussian_and_matches():
     """The issue's starting point: a synthesis from the measured PSD alone was Gaussian (skewness
     0.0, kurtosis 2.98 against 1.22 / 5.84); the family keeps the measured marginal's tail."""
@@ -227,7 +262,8 @@ def test_rms_course_marginal_is_not_gaussian_and_matches():
 
 def test_trend_is_the_deterministic_part_of_every_realisation(tmp_path):
     """With a trend, a realisation is the measured trend plus the residual synthesised from the
-    residual's statistics (exactly, for the same seed), and an exported folder gives the same road."""
+    residual's statistics plus the Gaussian trend-residual cross-term component, from the third
+    stream of the seed (exactly), and an exported folder gives the same road."""
     road = load_road(ROADS / "Horstwalde.crg", repair=True)
     meas = road_statistics(road, offsets=np.asarray(road.v)[::8], segment_length=25.0, section_length=10.0,
                            trend_cutoff=0.16)
@@ -240,8 +276,11 @@ def test_trend_is_the_deterministic_part_of_every_realisation(tmp_path):
     np.testing.assert_array_equal(back.residual.quantile, meas.residual.quantile)
     with_trend = np.asarray(make_like(back, LikeSpec(), 5).z)
     residual = np.asarray(make_like(back.residual, LikeSpec(), 5).z)
+    cross = np.asarray(make_like(trend_cross_statistics(back), LikeSpec(marginal="gaussian"),
+                                 np.random.SeedSequence(5).spawn(3)[2]).z)
     s = np.arange(with_trend.shape[0]) * meas.du
-    np.testing.assert_allclose(with_trend - residual, trend_at(meas, s, meas.offsets), atol=1e-12)
+    np.testing.assert_allclose(with_trend - residual - cross, trend_at(meas, s, meas.offsets), atol=1e-12)
+    assert np.std(cross) > 0.1 * np.std(residual)  # the cross term is no negligible part
     # trend = "none" synthesises the whole heights as one stochastic field instead
     assert not np.allclose(np.asarray(make_like(back, LikeSpec(trend="none"), 5).z), with_trend)
     np.testing.assert_array_equal(with_trend, np.asarray(make_like(meas, LikeSpec(), 5).z))
