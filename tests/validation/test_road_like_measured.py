@@ -9,8 +9,8 @@ section rms 10 %), with these stated rules that the docs explain with their figu
 whose measured rms is below 5 % of the road's (a flat lead-in) is compared in absolute terms
 (within 5 % of the road rms: a relative error of a zero level is meaningless); the Horstwalde
 twist track is validated twice: as a Gaussian stationary family (PSD, coherence) and as its
-measured deterministic trend plus synthesised residuals (marginal, sections; its PSD and
-coherence are then known shortfalls); the 10 m Belgian-block patch's remaining misses are
+measured deterministic trend plus synthesised residuals and the trend-residual cross term
+(marginal, sections, PSD; its coherence is a known shortfall); the 10 m Belgian-block patch's remaining misses are
 strict xfails whose reasons give the cause and the right statistic (the scatter of a
 20-realisation mean, the 200-realisation mean, the expected value), and
 test_belgian_block_sections_follow_the_estimator_calibrated_expectation /
@@ -112,7 +112,7 @@ FAMILIES = {
     "horstwalde": ("Horstwalde.crg", 4, {"segment_length": 25.0, "section_length": 10.0},
                    LikeSpec(marginal="gaussian", sections="stationary")),
     # the twist track as its measured trend (half power at the fitted band's lower edge, 4 / 25 m)
-    # plus synthesised residuals with the residual's measured statistics
+    # plus synthesised residuals with the residual's measured statistics and the trend-residual cross term
     "horstwalde_trend": ("Horstwalde.crg", 4, {"segment_length": 25.0, "section_length": 10.0, "trend_cutoff": 0.16},
                          None),
 }

@@ -56,7 +56,7 @@ def analyze(file: Annotated[Path, typer.Argument(help="Road file: .crg, .rdf, or
             plots: Annotated[bool, typer.Option(help="Write the height-map and PSD plots (also those of --export)")] = True,
             export: Annotated[Optional[Path], typer.Option(help="Folder for the statistics a synthesis can reproduce: PSD per track and mean, coherence for every track spacing, marginal and quantile function, sections (CSV + JSON + PNG); 'road make --like' and terrain kind 'like' read it")] = None,
             section: Annotated[Optional[str], typer.Option(help="Section length of the stationarity check with --export (default: a tenth of the road), e.g. '50 m'")] = None,
-            trend_cutoff: Annotated[Optional[str], typer.Option(help="With --export: split off a deterministic trend (Gaussian low-pass, half power at this spatial frequency, e.g. '0.16 1/m') and export the residual's statistics too; 'like' then adds the measured trend to synthesised residuals")] = None):
+            trend_cutoff: Annotated[Optional[str], typer.Option(help="With --export: split off a deterministic trend (Gaussian low-pass, half power at this spatial frequency, e.g. '0.16 1/m') and export the residual's statistics too; 'like' then adds the measured trend to synthesised residuals (and to the trend-residual cross term of the PSD)")] = None):
     """Print ISO 8608 class, Gd(n0), waviness, IRI, rms, skewness, kurtosis; write plots."""
     from .analyze import analyze_road, plot_analysis
     from .files import load_road

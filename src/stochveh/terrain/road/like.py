@@ -47,8 +47,10 @@ Sections (non-stationarity)
     the pooled marginal.
 
 Trend (``trend = "measured"``, when the statistics carry one: ``road analyze --trend-cutoff``)
-    The residual's statistics are synthesised as above and the measured deterministic trend is
-    added (:func:`trend_at`).
+    The residual's statistics are synthesised as above, the trend-residual cross term of the
+    measured PSD (``W(z) - W(T) - W(R)``, :func:`trend_cross_statistics`) as a second,
+    independent Gaussian field with the road's coherence and envelope, and the measured
+    deterministic trend is added (:func:`trend_at`).
 
 Limits: a realisation cannot carry wavelengths longer than the Welch segment of the
 measurement (10 m for the Belgian-block patch: nothing below 0.1 cycles/m is known), nor
