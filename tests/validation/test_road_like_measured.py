@@ -164,12 +164,8 @@ def test_skewness_and_kurtosis_within_10_percent(key):
                                                "many frequencies so a bin's expected coherence is its neighbours', and at "
                                                "3-3.4 m a 20-realisation mean scatters by sd 0.07-0.13 > 0.05")),
     "horstwalde",
-    pytest.param("horstwalde_trend", marks=_known("0.083 (4.4 m, 0.8 cycles/m octave), where the trend carries < 1 % "
-                                                  "of the power: the residual's, not the cross term's (200-realisation "
-                                                  "mean 0.080, sd of a 20-mean <= 0.035); the residual's power sits in one "
-                                                  "or two Welch segments (n_eff 1.4) and the mean of the ratio estimates "
-                                                  "lies 0.04 below the ratio of the mean co- and auto-spectra that the "
-                                                  "synthesis targets"))])
+    # the estimator's ratio bias in the target (estimator_coherence_target); before it 0.083 (4.4 m, 0.8 cycles/m)
+    "horstwalde_trend"])
 def test_coherence_within_0_05(key):
     _check_coherence(*family(key))
 

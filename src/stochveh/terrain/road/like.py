@@ -515,6 +515,86 @@ def deconvolve_coherence(n: np.ndarray, measured: np.ndarray, nu: np.ndarray, sp
     return out
 
 
+#: half-width [Welch bins] of the window power that :func:`segment_power_count` sums over
+SEGMENT_POWER_BINS = 40
+
+
+def segment_power_count(n: np.ndarray, nu: np.ndarray, spectrum: np.ndarray, nper: int, du: float,
+                        envelope: np.ndarray | None = None, record: int | None = None) -> np.ndarray | None:
+    """Effective number of Welch segments ``(sum_s P_s)^2 / sum_s P_s^2`` at the frequencies ``n``,
+    P_s the expected power of segment s of the field ``a(s) y(s)`` (y stationary with the one-sided
+    ``spectrum`` on ``nu``, envelope a): the segment's window times its stretch of the envelope,
+    as in :func:`welch_kernel`. ``None`` for a record of a single segment: the estimate is then
+    one periodogram, with no average over segments for a first-order expansion to hold about."""
+    from scipy.signal import get_window
+
+    if record is None or record - nper < max(nper // 2, 1):
+        return None
+    w = get_window("hann", nper)
+    env = np.ones(record) if envelope is None else np.asarray(envelope, float)[:record]
+    starts = list(range(0, record - nper + 1, max(nper // 2, 1))) or [0]
+    n = np.asarray(n, float)
+    dnu = float(nu[1] - nu[0])
+    pad = 1 << int(math.ceil(math.log2(max(64 * nper, int(8.0 / (dnu * du))))))
+    df = 1.0 / (pad * du)
+    # the window's power |W|^2 within SEGMENT_POWER_BINS Welch bins of n_k only (a ratio of
+    # segment powers; the full kernel of welch_kernel costs seconds on a 505 m record)
+    half = int(math.ceil(SEGMENT_POWER_BINS / (nper * du * dnu)))
+    j = np.rint((n - nu[0]) / dnu).astype(np.int64)[:, None] + np.arange(-half, half + 1)[None, :]
+    ok = (j >= 0) & (j < nu.size)
+    jj = np.clip(j, 0, nu.size - 1)
+    near = np.abs(n[:, None] - nu[jj]) / df  # positions on the padded FFT grid
+    mirror = (n[:, None] + nu[jj]) / df
+    s_band = np.where(ok, spectrum[jj], 0.0)
+    p = []
+    for s0 in starts:
+        pw = np.abs(np.fft.rfft(w * env[s0:s0 + nper], n=pad)) ** 2
+        grid = np.arange(pw.size, dtype=float)
+        k = np.interp(near, grid, pw, right=0.0) + np.interp(mirror, grid, pw, right=0.0)
+        p.append(np.sum(k * s_band, axis=1))
+    p = np.array(p)
+    sq = np.sum(p**2, axis=0)
+    return np.where(sq > 0, np.sum(p, axis=0) ** 2 / np.where(sq > 0, sq, 1.0), 1.0)
+
+
+def coherence_ratio_bias(rho: np.ndarray, spacings: np.ndarray, offsets: np.ndarray, n_eff: np.ndarray) -> np.ndarray:
+    """Bias ``E rho_hat - rho`` of the coherence estimator of :func:`~.statistics.road_statistics`
+    (co-spectrum averaged over the track pairs of a spacing, divided by the auto-spectrum averaged
+    over all tracks, both summed over the Welch segments) for a Gaussian field of real lateral
+    correlation ``R(n)`` (:func:`lateral_correlation_matrices` of ``rho``) and ``n_eff`` effective
+    segments, to first order (delta method; complex circular segment spectra X ~ CN(0, P_s R)):
+    with the quadratic forms N = X^H A X (A: the pair average of a spacing) and D = X^H B X
+    (B = I / n_tracks), ``E[N/D] - E N / E D ~ (tr(A R) tr(B R B R) - tr(A R B R)) / n_eff``.
+    One pair: ``-rho (1 - rho^2) / (2 n_eff)``. A ratio of few-segment estimates lies below the
+    ratio of their means. Returns (n_spacings, n)."""
+    r = lateral_correlation_matrices(rho, spacings, offsets)  # (n, N, N)
+    nt = offsets.size
+    r2 = r @ r
+    tr_r2 = np.einsum("fii->f", r2) / nt**2
+    d = np.abs(offsets[:, None] - offsets[None, :])
+    out = np.empty_like(np.asarray(rho, float))
+    tol = 1e-9 * max(float(spacings[-1]), 1.0)
+    for i, b in enumerate(spacings):
+        a = np.triu(np.abs(d - b) <= tol, 1).astype(float)
+        npairs = a.sum()
+        if npairs == 0:
+            out[i] = 0.0
+            continue
+        a = 0.5 * (a + a.T) / npairs
+        out[i] = (np.einsum("jl,flj->f", a, r) * tr_r2 - np.einsum("jl,flj->f", a, r2) / nt) / n_eff
+    return out
+
+
+def estimator_coherence_target(rho_meas: np.ndarray, spacings: np.ndarray, offsets: np.ndarray, n_eff: np.ndarray,
+                               iterations: int = 8) -> np.ndarray:
+    """The ratio-of-means coherence whose estimates have the mean ``rho_meas``: the fixed point
+    ``rho = clip(rho_meas - bias(rho), -1, 1)`` of :func:`coherence_ratio_bias`."""
+    rho = np.clip(np.asarray(rho_meas, float), -1.0, 1.0)
+    for _ in range(iterations):
+        rho = np.clip(rho_meas - coherence_ratio_bias(rho, spacings, offsets, n_eff), -1.0, 1.0)
+    return rho
+
+
 class GridCoherence:
     """Callable ``rho(n, b)`` from a coherence tabulated on a frequency grid for the measured
     spacings: linear in n (held beyond the grid) and in b (rho = 1 at b = 0, held beyond the
@@ -646,7 +726,12 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
         if spec.coherence == "measured":
             # the measured coherence as the expected estimate of the same Welch window
             if "coherence" not in memo:
-                memo["coherence"] = deconvolve_coherence(stats.n, stats.coherence, nu[1:], s_nu, kern)
+                rho_m = stats.coherence
+                n_eff = segment_power_count(stats.n, nu[1:], s_nu, nper, du, memo.get("envelope"),
+                                            int(round(stats.length / du)) + 1)
+                if n_eff is not None:  # the mean of the ratio estimates, not the ratio of the means (first order)
+                    rho_m = estimator_coherence_target(stats.coherence, stats.spacings, stats.offsets, n_eff)
+                memo["coherence"] = deconvolve_coherence(stats.n, rho_m, nu[1:], s_nu, kern)
             coh = GridCoherence(nu[1:], stats.spacings, memo["coherence"])
     else:
         psd = TargetPsd(table=(stats.n, target), steps=True)
@@ -695,4 +780,5 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
 
 __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
            "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
-           "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics"]
+           "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics",
+           "segment_power_count", "coherence_ratio_bias", "estimator_coherence_target"]
