@@ -33,7 +33,10 @@ Coherence between tracks
     (:func:`deconvolve_coherence`: the estimate is a ratio of smeared spectra) and linear in
     the spacing (:class:`GridCoherence`); without a deconvolved PSD, the 1/3-octave table
     (:class:`TabulatedCoherence`). Each per-frequency cross-spectral matrix is made positive
-    semi-definite by the synthesis.
+    semi-definite by the synthesis. Before the deconvolution, the measured value is moved to the
+    ratio-of-means coherence whose ratio estimates have it as their mean (the estimator's
+    first-order bias over the synthesised field's effective number of segments,
+    :func:`estimator_coherence_target`; records of more than one Welch segment).
 
 Sections (non-stationarity)
     ``sections = "measured"``: the stationary field uses the *stationarised* quantile function,
