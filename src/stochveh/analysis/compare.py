@@ -260,7 +260,7 @@ def plot_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
 
 
 def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, labels=("A", "B"), percentiles=(5.0, 95.0), *,
-                            title: str = "", buckets: int = 600) -> dict:
+                            title: str = "", buckets: int = 600, views: tuple[dict, dict] | None = None) -> dict:
     """:func:`plot_overlaid_envelopes` as an interactive plotly.js spec (:mod:`stochveh.figspec`):
     per study the min-max band, the percentile band and the mean, each history min/max-decimated
     to ``buckets`` per band so that peaks survive (a band drawn holds the band computed). The
@@ -272,13 +272,21 @@ def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
     p0, p1 = percentiles[0], percentiles[-1]
     for k, (ds, raw) in enumerate(zip((ds_a, ds_b), labels)):
         lab = fs.esc(raw)  # user text in plotly text fields
-        st = _envelope_stats(ds, channel, percentiles)
-        t = np.asarray(st["time"].values, dtype=float)
+        if views is not None:  # the populations' screen views (stochveh.analysis.digest.screen_view)
+            v = views[k]
+            bands = {"min": (v["t_band"], v["lo"], v["hi"]), _pname(p0): (v["t_stats"], v[_pname(p0)], v[_pname(p1)])}
+            n_runs, mean_line = v["n_runs"], (v["t_stats"], v["mean"])
+        else:
+            st = _envelope_stats(ds, channel, percentiles)
+            t = np.asarray(st["time"].values, dtype=float)
+            bands = {"min": fs.minmax_band(t, st["min"].values, st["max"].values, buckets),
+                     _pname(p0): fs.minmax_band(t, st[_pname(p0)].values, st[_pname(p1)].values, buckets)}
+            n_runs, mean_line = st.attrs["n_runs"], fs.minmax_decimate(t, st["mean"].values, buckets)
         c = fs.color(k)
         common = {"type": "scatter", "mode": "lines"}
-        for lo_name, hi_name, text, alpha in (("min", "max", f"min-max ({st.attrs['n_runs']} runs)", 0.12),
+        for lo_name, hi_name, text, alpha in (("min", "max", f"min-max ({n_runs} runs)", 0.12),
                                                (_pname(p0), _pname(p1), f"p{p0:g}-p{p1:g}", 0.28)):
-            tb, lo, hi = fs.minmax_band(t, st[lo_name].values, st[hi_name].values, buckets)
+            tb, lo, hi = bands[lo_name]
             group = {"legendgroup": f"{lab} {lo_name}"}  # the band's lower edge hides with the band
             data.append({**common, **group, "x": fs.arr(tb), "y": fs.arr(lo), "name": f"{lab} {lo_name}", "showlegend": False,
                          "line": {"width": 0, "color": c},
@@ -286,7 +294,7 @@ def spec_overlaid_envelopes(ds_a: xr.Dataset, ds_b: xr.Dataset, channel: str, la
             data.append({**common, **group, "x": fs.arr(tb), "y": fs.arr(hi), "name": f"{lab} {text}", "fill": "tonexty",
                          "fillcolor": fs.rgba(c, alpha), "line": {"width": 0, "color": c},
                          "hovertemplate": f"{hi_name} " + "%{y:.4g}<extra>" + str(lab) + "</extra>"})
-        tm, ym = fs.minmax_decimate(t, st["mean"].values, buckets)
+        tm, ym = mean_line
         data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": f"{lab} mean", "line": {"color": c, "width": 1.4},
                      "hovertemplate": "mean %{y:.4g}<extra>" + str(lab) + "</extra>"})
     units = ds_a[channel].attrs.get("units", "")

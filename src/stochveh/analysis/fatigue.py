@@ -459,10 +459,15 @@ def fatigue_ensemble(
         n_eq = eq_frequency * float(duration)
     elif not (isinstance(n_eq, (int, float)) and math.isfinite(n_eq) and n_eq > 0):
         raise SpecError("<analysis>", "n_eq", "a positive number of equivalent cycles", n_eq)
-    block = np.asarray(np.asarray(da.values)[rows], dtype=float)
-    stress = [apply_transfer(block[i], transfer) for i in range(sel.n_used)]
-    lo = min(float(s.min()) for s in stress)
-    hi = max(float(s.max()) for s in stress)
+    counted = _counted_cycles(ds, channel, rows, transfer, repeating)
+    if counted is not None:  # a constant factor: the channel's own cycles (the runs' digests), scaled
+        cycles, lo, hi = counted
+    else:
+        block = np.asarray(np.asarray(da.values)[rows], dtype=float)
+        stress = [apply_transfer(block[i], transfer) for i in range(sel.n_used)]
+        lo = min(float(s.min()) for s in stress)
+        hi = max(float(s.max()) for s in stress)
+        cycles = [rainflow_cycles(s, repeating=repeating) for s in stress]
     span = hi - lo if hi > lo else 1.0
     r_edges = np.linspace(0.0, span * (1 + 1e-9), range_bins + 1)
     m_edges = np.linspace(lo - 1e-9 * span, hi + 1e-9 * span, mean_bins + 1)
@@ -471,8 +476,7 @@ def fatigue_ensemble(
     ncyc = np.zeros(sel.n_used)
     rmax = np.zeros(sel.n_used)
     parts = []
-    for i, s in enumerate(stress):
-        cyc = rainflow_cycles(s, repeating=repeating)
+    for i, cyc in enumerate(cycles):
         damage[i] = miner_damage(cyc, sn)
         dels[i] = damage_equivalent_load(cyc, sn.m, n_eq)
         ncyc[i] = cyc.total
@@ -519,6 +523,42 @@ def fatigue_ensemble(
             "excluded_runs": sel.excluded_runs.tolist(),
         },
     )
+
+
+def _counted_cycles(ds: xr.Dataset, channel: str, rows: np.ndarray, transfer: Transfer, repeating: bool):
+    """(stress cycles of each run of ``rows``, lowest stress, highest stress) for a constant
+    load-to-stress factor f, or None for a callable transfer. Rainflow is scale-free: the cycles
+    of f x are those of x with ranges times |f| and means times f, and the extremes of f x are
+    f times those of x (both exact in floating point), so the channel is counted once, in its
+    own units -- by the run workers when the report has the runs' digests
+    (:mod:`~stochveh.analysis.digest`), else here."""
+    from .reliability import memo_get, memoised, reduce_all
+
+    if callable(transfer):
+        return None
+    f = float(apply_transfer(np.ones(1), transfer)[0])  # validates the factor
+    raw = memo_get(ds, ("cycles", channel, bool(repeating)), channel)
+    if raw is None or any(raw[r] is None for r in rows):
+        block = None
+
+        def values():
+            nonlocal block
+            if block is None:
+                block = np.asarray(np.asarray(ds[channel].transpose("run", "time").values)[rows], dtype=float)
+            return block
+
+        raw_rows = [rainflow_cycles(values()[i], repeating=repeating) for i in range(rows.size)]
+        cycles = [c.scaled(f) for c in raw_rows]
+    else:
+        cycles = [Cycles(c[0] * abs(f), c[1] * f, c[2], _NO_INDEX, _NO_INDEX) for c in (raw[r] for r in rows)]
+    x_lo, x_hi = (memoised(ds, ("metric", channel, m), channel,
+                           lambda m=m: reduce_all(np.asarray(ds[channel].transpose("run", "time").values, dtype=float), m))[rows]
+                  for m in ("min", "max"))
+    ends = np.concatenate((f * x_lo, f * x_hi))
+    return cycles, float(ends.min()), float(ends.max())
+
+
+_NO_INDEX = np.zeros(0, dtype=int)
 
 
 def _describe_transfer(transfer: Transfer, units: str) -> str:

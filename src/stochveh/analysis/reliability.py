@@ -147,13 +147,34 @@ def memoised(ds: xr.Dataset, key: tuple, name: str | None, compute):
     if ent is None or ent[0]() is not ds:
         return compute()
     memo = ent[1]
-    data = ds.variables[name].data if name is not None else None
+    var = ds.variables[name] if name is not None else None  # the Variable (its .data would read a lazy one)
     hit = memo.get(key)
-    if hit is not None and hit[0] is data:
+    if hit is not None and hit[0] is var:
         return hit[1]
     value = compute()
-    memo[key] = (data, value)
+    memo[key] = (var, value)
     return value
+
+
+def memo_put(ds: xr.Dataset, key: tuple, name: str | None, value) -> bool:
+    """Give :func:`memoised` the value of ``key`` (computed elsewhere, e.g. from the runs'
+    digests) while ``ds`` is inside :func:`cached_analysis`; False outside such a block."""
+    ent = _MEMO.get(id(ds))
+    if ent is None or ent[0]() is not ds:
+        return False
+    ent[1][key] = (ds.variables[name] if name is not None else None, value)
+    return True
+
+
+def memo_get(ds: xr.Dataset, key: tuple, name: str | None = None):
+    """The value :func:`memo_put` (or a computation) left for ``key``, or None."""
+    ent = _MEMO.get(id(ds))
+    if ent is None or ent[0]() is not ds:
+        return None
+    hit = ent[1].get(key)
+    if hit is None or (name is not None and hit[0] is not ds.variables[name]):
+        return None
+    return hit[1]
 
 
 #: rows per block of :func:`reduce_all` (about 8 MB of float64 at once: temporaries stay in cache)
@@ -408,6 +429,27 @@ def nominal_run(ds: xr.Dataset, runs_subset=None) -> int | None:
         mask &= status_text(ds) == "done"
     idx = np.flatnonzero(mask)
     return int(ds["run"].values[idx[0]]) if idx.size else None
+
+
+def _position(ds: xr.Dataset, run) -> int:
+    runs = memoised(ds, ("runs",), None, lambda: np.asarray(ds["run"].values))
+    pos = np.flatnonzero(runs == run)
+    if not pos.size:
+        raise KeyError(run)
+    return int(pos[0])
+
+
+def run_is_finite(ds: xr.Dataset, channel: str, run) -> bool:
+    """Whether every value of ``channel`` of the run with coordinate ``run`` is finite."""
+    return bool(finite_rows(ds, channel)[_position(ds, run)])
+
+
+def run_metric_value(ds: xr.Dataset, channel: str, run, metric: str) -> float:
+    """:func:`reduce_time` ``metric`` of the run ``run``'s ``channel`` (the per-run values that
+    :func:`run_metric` memoises, so no history is read twice)."""
+    full = memoised(ds, ("metric", channel, metric), channel,
+                    lambda: reduce_all(np.asarray(ds[channel].transpose("run", "time").values, dtype=float), metric))
+    return float(full[_position(ds, run)])
 
 
 def run_row(ds: xr.Dataset, name: str, run) -> np.ndarray:

@@ -248,21 +248,9 @@ def _note(text: str) -> str:
 
 
 def _channels(ds: xr.Dataset, cfg: dict, sub: dict, need_history: bool = False) -> list[str]:
-    known = rel.channel_names(ds)
-    want = sub.get("channels", cfg.get("channels"))
-    if want is not None:
-        if isinstance(want, str):
-            want = [want]
-        for c in want:
-            if c not in known:
-                raise SpecError(_SRC, "channels", f"channels of the study ({', '.join(known)})", c)
-        names = list(want)
-    else:
-        names = known
-        if need_history:
-            names = names if ds.sizes.get("time", 1) > 2 else []
-        names = names[: int(cfg.get("max_channels", 4))]
-    return names
+    from .digest import pick_channels  # the rule the run workers' digests follow
+
+    return pick_channels(rel.channel_names(ds), ds.sizes.get("time", 1), cfg, sub, need_history, src=_SRC)
 
 
 def _group_parts(ds: xr.Dataset, res: xr.Dataset):
@@ -555,8 +543,8 @@ def reliability_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
             else:
                 ref_runs, ref_label = rel.reference_runs(ds, gruns) if multi else (gruns, "")
                 nom = rel.nominal_run(ds, ref_runs if multi else None)
-                if nom is not None and np.all(np.isfinite(rel.run_row(ds, ch, nom))):
-                    base = float(rel.reduce_time(np.asarray(rel.run_row(ds, ch, nom), dtype=float), metric))
+                if nom is not None and rel.run_is_finite(ds, ch, nom):
+                    base = rel.run_metric_value(ds, ch, nom, metric)
                     how = f"{factor:g} × nominal" + (f" of {ref_label}" if has_pops else "")
                 else:
                     yr, _ = rel.run_metric(ds, ch, metric, runs_subset=ref_runs if multi else None)
@@ -661,7 +649,7 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
                 rows.append([label, other, str(ch), float(r["mean_a"]), float(r["mean_b"]), f"{100.0 * float(r['rel_change_mean']):+.1f} %",
                              float(r["ks_p"]), float(r["mw_p"]), dr])
             if not img and names:
-                img = _compare_figure(figs, ds_a, ds_b, str(names[0]), (pops[0], other), label, metric)
+                img = _compare_figure(figs, ds_a, ds_b, str(names[0]), (pops[0], other), label, metric, parent=ds)
     text = (f"<p>Each population is compared with <code>{html.escape(pops[0])}</code> within each grid cell, on the per-run "
             f"<code>{html.escape(str(metric))}</code> (nominal runs left out): relative change of the mean, two-sided KS and "
             "Mann-Whitney p-values (read them with a multiple-comparison correction), and the ratio of mean fatigue damage "
@@ -671,14 +659,22 @@ def populations_section(ds: xr.Dataset, figs: FigureWriter, cfg: dict, cache: di
     return {"title": "Populations compared", "html": text + table + img}
 
 
-def _compare_figure(figs: FigureWriter, ds_a: xr.Dataset, ds_b: xr.Dataset, ch: str, labels: tuple, cell: str, metric) -> str:
+def _compare_figure(figs: FigureWriter, ds_a: xr.Dataset, ds_b: xr.Dataset, ch: str, labels: tuple, cell: str, metric,
+                    parent: xr.Dataset | None = None) -> str:
     """The populations' figure of ``ch`` in one cell: the overlaid envelopes over time, or for
     one sample per run (a python-template study) the empirical CDFs of the per-run value."""
     from . import compare as cmp
 
     if ds_a.sizes.get("time", 1) > 1:
         title = f"{ch}: {labels[0]} vs {labels[1]} ({cell})"
-        return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title),
+        views = None
+        if parent is not None:  # from the study's runs' digests (no history read): the runs the comparison uses
+            from .digest import screen_view
+
+            allruns = np.asarray(parent["run"].values)
+            views = tuple(screen_view(parent, ch, np.flatnonzero(np.isin(allruns, rel.valid_runs(parent, ch, runs_subset=r).used)))
+                          for r in (np.asarray(ds_a["run"].values), np.asarray(ds_b["run"].values)))
+        return figs.figure(f"compare_{ch}", spec=lambda: cmp.spec_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title, views=views),
                            png=lambda: cmp.plot_overlaid_envelopes(ds_a, ds_b, ch, labels, title=title))
     (ya, _), (yb, _) = rel.run_metric(ds_a, ch, metric), rel.run_metric(ds_b, ch, metric)
     units = ds_a[ch].attrs.get("units", "")

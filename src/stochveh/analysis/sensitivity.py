@@ -718,16 +718,9 @@ def time_resolved_sensitivity(
     t = np.asarray(ds["time"].values, dtype=float)
     if t.size < 2:
         raise SpecError("<dataset>", "time", "a channel with more than one time sample", t.size)
-    if window is not None:
-        if not window > 0:
-            raise SpecError("<analysis>", "window", "a positive window length [s]", window)
-        edges = np.arange(t[0], t[-1] + window * 0.5, window)
-        if edges[-1] < t[-1]:
-            edges = np.append(edges, t[-1])
-    else:
-        if n_windows < 1:
-            raise SpecError("<analysis>", "n_windows", "at least one window", n_windows)
-        edges = np.linspace(t[0], t[-1], n_windows + 1)
+    from .digest import window_edges
+
+    edges = window_edges(t, window, n_windows)  # the windows the runs' digests hold
     names = factor_names(ds)
     groups = run_groups(ds)
     per_group = group is None and len(groups) > 1
@@ -769,24 +762,24 @@ def _window_outputs(ds, channel, metric, edges) -> tuple[np.ndarray, RunSelectio
     reductions as :func:`~stochveh.analysis.reliability.run_metric` on the same rows."""
     from .reliability import reduce_time, valid_runs
 
+    from .digest import METRICS, window_samples
+    from .reliability import memo_get
+
     sel = valid_runs(ds, channel)
     da = ds[channel]
     if [d for d in da.dims if d not in ("run", "time")]:
         raise SpecError("<dataset>", channel, "a channel with dims (run, time)", list(da.dims))
     allruns = np.asarray(ds["run"].values)
     pos = np.flatnonzero(np.isin(allruns, sel.used))
-    vals = np.asarray(da.transpose("run", "time").values)
-    tv = np.asarray(ds["time"].values)
+    wins = window_samples(np.asarray(ds["time"].values), edges)
     out = np.full((edges.size - 1, allruns.size), np.nan)
-    for w in range(edges.size - 1):
-        lo, hi = edges[w], edges[w + 1]
-        t1 = hi if w == edges.size - 2 else hi - 1e-12 * max(1.0, abs(hi))
-        tm = (tv >= lo) & (tv <= t1)
-        if not tm.any():
-            raise SpecError("<analysis>", "time", "a window containing at least one sample", (lo, t1))
-        on = np.flatnonzero(tm)
-        win = vals[:, on[0]:on[-1] + 1] if on[-1] - on[0] + 1 == on.size else vals[:, tm]
-        arr = np.asarray(win[pos], dtype=float)
+    table = memo_get(ds, ("windows", channel, tuple(float(e) for e in edges)), channel)  # the runs' digests
+    if table is not None and metric in METRICS:
+        out[:, pos] = table[pos, :, METRICS.index(metric)].T
+        return out, sel
+    vals = np.asarray(da.transpose("run", "time").values)
+    for w, win in enumerate(wins):
+        arr = np.asarray(vals[:, win][pos], dtype=float)
         out[w, pos] = reduce_time(arr, metric, axis=1) if arr.size else np.zeros(0)
     return out, sel
 

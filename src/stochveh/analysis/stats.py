@@ -114,15 +114,16 @@ def run_scalars(ds: xr.Dataset, channel: str, t_min: float | None = None, t_max:
         raise SpecError("<analysis>", "keys", f"per-run scalars among {', '.join(SCALARS)}", unknown)
     keys = tuple(k for k in SCALARS if k in keys)
     whole = t_min is None and t_max is None
-    x = np.asarray(ds[channel].values) if whole else np.asarray(ds[channel].values)[:, sel]
-    ok = np.zeros(x.shape[0], bool)
+    n_runs = int(ds.sizes["run"])
+    x = None if whole else np.asarray(ds[channel].values)[:, sel]  # whole: read only when not memoised
+    ok = np.zeros(n_runs, bool)
     ok[valid_runs(ds)] = True
-    ok &= (finite_rows(ds, channel) if whole else np.isfinite(x).all(axis=1)) & (x.shape[1] > 0)
-    res = {k: np.full(x.shape[0], np.nan) for k in keys}
+    ok &= (finite_rows(ds, channel) if whole else np.isfinite(x).all(axis=1)) & (int(sel.sum()) > 0)
+    res = {k: np.full(n_runs, np.nan) for k in keys}
     if ok.any() and whole:  # every run's scalars once per Dataset (shared with run_metric; same formulas)
         for k in keys:
             res[k][ok] = memoised(ds, ("metric", channel, k), channel,
-                                 lambda k=k: reduce_all(np.asarray(x, dtype=float), k))[ok]
+                                 lambda k=k: reduce_all(np.asarray(ds[channel].values, dtype=float), k))[ok]
     elif ok.any():
         xo = x[ok]
         formulas = {"peak": lambda: np.abs(xo).max(axis=1), "max": lambda: xo.max(axis=1), "min": lambda: xo.min(axis=1),

@@ -103,20 +103,23 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     key = report_key(study_dir, channels, mode)
     if not force and out.exists() and (rep / _KEY_FILE).exists() and (rep / _KEY_FILE).read_text().strip() == key:
         return out
-    from .. import open_study
     from ..analysis.sections import FigureWriter
-    from ..results.store import load_channels
+    from ..results.store import open_study
 
     started = time.time_ns()
-    ds = load_channels(open_study(study_dir))
+    ds = open_study(study_dir, lazy=True)  # histories read only if something needs them (PNG figures)
     figs = rep / "figures"
     figs.mkdir(parents=True, exist_ok=True)
+    from ..analysis.digest import install, load_digests
     from ..analysis.reliability import cached_analysis
 
     writer = FigureWriter(figs, rep, jobs=jobs, mode=mode)
+    if mode != "interactive":
+        ds = ds.load()  # the PNG figure workers get the histories
     writer.share(ds)
     try:
         with cached_analysis(ds):  # the report only reads ds: per-run scalars etc. computed once
+            install(ds, load_digests(study_dir, ds, _default_channels(manifest)))  # what the runs' digests hold
             page = _page(study_dir, manifest, ds, channels, figs, writer)
             writer.close()
     finally:
@@ -136,6 +139,19 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     atomic_write(out, page)
     atomic_write(rep / _KEY_FILE, key + "\n")
     return out
+
+
+def _default_channels(manifest: dict):
+    """The template's default analysis channels, as study.json records them (None: unknown here)."""
+    hooks = manifest.get("template_hooks")
+    if isinstance(hooks, dict):
+        return hooks.get("analysis_channels")
+    try:  # an older study.json: ask the template, as the report's analysis does
+        from ..vehicles.base import get_template
+
+        return getattr(get_template(manifest["template"]), "analysis_channels", lambda _p: None)(None)
+    except Exception:  # noqa: BLE001 - a template that cannot be loaded here has no defaults
+        return None
 
 
 def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> str:
@@ -294,7 +310,10 @@ class _Analysis:
                 import multiprocessing as mp
                 from concurrent.futures import ProcessPoolExecutor
 
+                from ..analysis.reliability import memo_get
+
                 _FORKED["ds"] = ds
+                _FORKED["digests"] = memo_get(ds, ("digests",))
                 self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
                 self.future = self.pool.submit(_forked_sections, cfg, str(writer.out_dir), str(writer.html_dir),
                                                writer.mode, ("fatigue", "reliability", "compare"))
@@ -342,10 +361,14 @@ def _forked_sections(cfg, out_dir, html_dir, mode, only):
     from ..analysis.reliability import cached_analysis
     from ..analysis.sections import FigureWriter, report_sections
 
-    ds = _FORKED["ds"]
+    from ..analysis.digest import install
+
+    ds, dg = _FORKED["ds"], _FORKED.get("digests")
     writer = FigureWriter(Path(out_dir), Path(html_dir), jobs=1, mode=mode)
     try:
         with cached_analysis(ds):
+            if dg is not None:
+                install(ds, dg)
             secs = report_sections(ds, writer, cfg, only=only)
     finally:
         writer.close()

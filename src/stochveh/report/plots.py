@@ -188,20 +188,21 @@ def _reused_channel_figure(ds, channel, percentiles, max_runs):
     return channel_figure(ds, channel, percentiles, max_runs, reuse=True)
 
 
-def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs: int = 200, buckets: int = 250) -> dict:
+def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs: int = 200) -> dict:
     """:func:`channel_figure` as an interactive plotly.js spec (:mod:`stochveh.figspec`): the same
-    panels (one per group, every run min/max-decimated to ``buckets`` per run so peaks survive,
-    the min-max envelope as a band, the mean, the percentiles dashed) and the last panel with the
-    ensemble standard deviation per group. The legend names each element once; clicking an
-    entry hides that element in every panel. Hovering gives the values; zooming one time axis
-    zooms all."""
+    panels (one per group, every run min/max-decimated to 250 buckets so peaks survive, the
+    min-max envelope as a band holding every run, the mean and the percentiles dashed) and the
+    last panel with the ensemble standard deviation per group. Mean, percentiles and standard
+    deviation are computed over the runs at 2 samples per bucket
+    (:func:`stochveh.analysis.digest.screen_view`: from the runs' digests in a report, so the
+    histories are not read). The legend names each element once; clicking an entry hides that
+    element in every panel. Hovering gives the values; zooming one time axis zooms all."""
     from .. import figspec as fs
+    from ..analysis.digest import screen_view
     from ..analysis.reliability import run_group_labels
 
-    t = np.asarray(ds["time"].values, dtype=float)
     unit = ds[channel].attrs.get("units", "")
     idx = valid_runs(ds, channel)
-    x = np.asarray(ds[channel].values)
     labels = run_group_labels(ds) if ds.attrs.get("group_columns") else group_labels(ds)
     groups = list(dict.fromkeys(labels[idx])) if idx.size else []
     shown_label = {g: fs.esc(g) for g in groups}  # user text in plotly text fields (fs.esc)
@@ -218,25 +219,24 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
         c = fs.color(gi)
         gidx = idx[labels[idx] == g]
         first = gi == 0
-        st = ensemble_stats(ds, channel, percentiles, runs=gidx)
         shown = gidx[:: max(1, int(np.ceil(gidx.size / max_runs)))]
+        st = screen_view(ds, channel, gidx, percentiles, shown=shown)
         common = {"xaxis": xr_, "yaxis": yr_, "type": "scatter", "mode": "lines"}
         if shown.size:
-            td, xd = _minmax_decimate(t, x[shown], buckets)
-            rx, ry = fs.many_lines(td, xd)
+            rx, ry = fs.many_lines(st["t_runs"], st["runs"])
             data.append({**common, "x": rx, "y": ry, "name": "runs", "legendgroup": "runs", "showlegend": first,
                          "line": {"color": "rgba(140,140,140,0.45)", "width": 0.6}, "hoverinfo": "skip"})
-        tb, lo, hi = _band(t, st["min"].values, st["max"].values, buckets)
+        tb, lo, hi = st["t_band"], st["lo"], st["hi"]
         data.append({**common, "x": fs.arr(tb), "y": fs.arr(lo), "name": "min", "legendgroup": "band", "showlegend": False,
                      "line": {"width": 0, "color": c}, "hovertemplate": "min %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
         data.append({**common, "x": fs.arr(tb), "y": fs.arr(hi), "name": "min-max envelope", "legendgroup": "band",
                      "showlegend": first, "fill": "tonexty", "fillcolor": fs.rgba(c, 0.18), "line": {"width": 0, "color": c},
                      "hovertemplate": "max %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
-        tm, ym = _minmax_decimate(t, st["mean"].values, buckets)
+        tm, ym = st["t_stats"], st["mean"]
         data.append({**common, "x": fs.arr(tm), "y": fs.arr(ym), "name": "mean", "legendgroup": "mean", "showlegend": first,
                      "line": {"color": c, "width": 1.6}, "hovertemplate": "mean %{y:.4g}<extra>" + shown_label[g] + "</extra>"})
         for q, dash in zip(percentiles, dashes):
-            tq, yq = _minmax_decimate(t, st[f"p{q:g}".replace(".", "_")].values, buckets)
+            tq, yq = st["t_stats"], st[f"p{q:g}".replace(".", "_")]
             data.append({**common, "x": fs.arr(tq), "y": fs.arr(yq), "name": f"p{q:g} percentile", "legendgroup": f"p{q:g}",
                          "showlegend": first, "line": {"color": c, "width": 1.0, "dash": dash},
                          "hovertemplate": f"p{q:g} " + "%{y:.4g}<extra>" + shown_label[g] + "</extra>"})
@@ -247,8 +247,7 @@ def channel_spec(ds: xr.Dataset, channel: str, percentiles=(5.0, 95.0), max_runs
             layout[fs.axis_name("x", gi)]["title"] = {"text": "time [s]", "font": {"size": 10}}
         else:
             layout[fs.axis_name("x", gi)]["showticklabels"] = False
-        st_g = st["std"].values
-        ts, ys = _minmax_decimate(t, st_g, buckets)
+        ts, ys = st["t_stats"], st["std"]
         data.append({"type": "scatter", "mode": "lines", "xaxis": refs[-1][0], "yaxis": refs[-1][1], "x": fs.arr(ts),
                      "y": fs.arr(ys), "name": shown_label[g] or "std", "legend": "legend2", "line": {"color": c, "width": 1.1},
                      "hovertemplate": "std %{y:.4g}<extra>" + shown_label[g] + "</extra>"})

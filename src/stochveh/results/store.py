@@ -487,6 +487,131 @@ def _read_verified(zpath: Path, rows: list[dict], n_runs: int) -> np.ndarray | N
     return data
 
 
+class _LazyBulk:
+    """The channels of a lazily opened study (:func:`open_study` with ``lazy=True``): every
+    done run's chunk verified at open unless its stamp shows it verified and unchanged since;
+    the bulk read (and checked again) on the first access to any channel's values."""
+
+    def __init__(self, study_dir: Path, rows: list[dict], n_runs: int, n_channels: int, n_time: int):
+        self.study_dir, self.rows = Path(study_dir), rows
+        self.shape = (n_runs, n_channels, n_time)
+        self._bulk = None
+        self.loads = 0
+        store = self.study_dir / "results.zarr"
+        stamps = _read_stamps(self.study_dir / "cache" / VERIFIED_STAMPS)
+        fresh = dict(stamps)
+        arr = None
+        for row in rows:
+            if row["status"] != "done" or row["idx"] >= n_runs:
+                continue
+            i, ck = int(row["idx"]), row["checksum"]
+            st = _chunk_stat(store, i)
+            if ck and st is not None and stamps.get(str(i)) == [ck, *st]:
+                continue
+            arr = arr if arr is not None else open_data(store)
+            block, why = check_block(arr, i, ck)
+            if block is None:
+                row["status"] = "damaged"
+                row["error"] = f"{why}; `stochveh resume` runs it again"
+                fresh.pop(str(i), None)
+            elif st is not None and _chunk_stat(store, i) == st:
+                fresh[str(i)] = [ck, *st]
+        if fresh != stamps:
+            _write_stamps(self.study_dir / "cache" / VERIFIED_STAMPS, fresh)
+
+    def get(self) -> np.ndarray:
+        if self._bulk is None:
+            rows = [dict(r) for r in self.rows]
+            self.loads += 1
+            bulk = _read_verified(self.study_dir / "results.zarr", rows, self.shape[0])
+            if bulk is None:
+                bulk = np.full(self.shape, np.nan)
+                for i, block in verify_rows(self.study_dir, rows, keep=True).items():
+                    if i < self.shape[0]:
+                        bulk[i] = block
+            status = {r["idx"]: r["status"] for r in self.rows}
+            for r in rows:  # a run that was not done (or damaged) at open stays out
+                if status.get(r["idx"]) != "done" and r["idx"] < self.shape[0]:
+                    bulk[r["idx"]] = np.nan
+            self._bulk = bulk
+        return self._bulk
+
+    def channel(self, k: int):
+        from xarray.backends.common import BackendArray
+        from xarray.core import indexing
+
+        bulk, shape = self, (self.shape[0], self.shape[2])
+
+        class _Channel(BackendArray):
+            def __init__(self):
+                self.shape, self.dtype = shape, np.dtype(np.float64)
+
+            def __getitem__(self, key):
+                return indexing.explicit_indexing_adapter(key, self.shape, indexing.IndexingSupport.BASIC,
+                                                          lambda k2: bulk.get()[:, k, :][k2])
+
+        return indexing.LazilyIndexedArray(_Channel())
+
+
+_TIME_AXES: dict[str, np.ndarray] = {}
+
+
+def time_axis(study_dir: Path | str) -> np.ndarray:
+    """The store's time axis [s] (read once per process and study)."""
+    try:
+        key = f"{Path(study_dir).resolve()}:{os.stat(Path(study_dir) / 'results.zarr' / 'time' / 'zarr.json').st_mtime_ns}"
+    except OSError:
+        key = str(Path(study_dir).resolve())
+    t = _TIME_AXES.get(key)
+    if t is None:
+        from .chunkio import read_whole
+
+        zpath = Path(study_dir) / "results.zarr" / "time"
+        t = read_whole(zpath)
+        if t is None:
+            import zarr
+
+            t = np.asarray(zarr.open_array(str(zpath), mode="r")[:])
+        _TIME_AXES[key] = t = np.asarray(t, dtype=float)
+    return t
+
+
+def run_checksums(study_dir: Path | str) -> dict[int, str]:
+    """Every done run's recorded checksum (catalog, or the done records when it is damaged)."""
+    import sqlite3
+
+    study_dir = Path(study_dir)
+    try:
+        con = sqlite3.connect(f"file:{study_dir / 'catalog.sqlite'}?mode=ro", uri=True)
+        try:
+            return {int(i): str(c) for i, c in con.execute("SELECT idx, checksum FROM runs WHERE status = 'done'") if c}
+        finally:
+            con.close()
+    except sqlite3.Error:
+        pass
+    out = {}
+    for rec in (study_dir / "runs").glob("r*/" + DONE_RECORD):
+        try:
+            data = json.loads(rec.read_text())
+            out[int(rec.parent.name[1:])] = str(data["checksum"])
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+    return out
+
+
+def read_blocks(study_dir: Path | str, checksums: dict[int, str | None]) -> tuple[dict[int, np.ndarray], dict[int, str]]:
+    """The verified (channel, time) blocks of the given runs, and the reasons of those that fail."""
+    arr = open_data(Path(study_dir) / "results.zarr")
+    good, bad = {}, {}
+    for i, ck in checksums.items():
+        block, why = check_block(arr, int(i), ck)
+        if block is None:
+            bad[int(i)] = why
+        else:
+            good[int(i)] = block
+    return good, bad
+
+
 def verify_run(path: Path, index: int, checksum: str | None) -> bool:
     """True when run ``index``'s chunk reads back with the recorded checksum."""
     if not checksum:
@@ -558,12 +683,17 @@ def lazy_duck_arrays() -> None:
             cache[mod] = _Lazy(mod, where)
 
 
-def open_study(path):
+def open_study(path, lazy: bool = False):
     """Open a study folder (or its results.zarr) as an xarray Dataset; see the module docstring.
 
     Every done run's chunk is read once and checked against its checksum; a run whose chunk is
     missing, torn or altered gets status ``damaged`` (its values NaN, the reason in ``error``).
     ``attrs["notes"]`` says when the status was rebuilt because the catalog is missing or damaged.
+
+    ``lazy=True`` (the report): a chunk verified before and unchanged since (its stamp in
+    ``cache/verified_chunks.json`` matches: the resume's rule, :func:`check_done_chunks`) is
+    trusted without being read; the others are verified now. The channels are read, all at once
+    and checked, only when their values are first asked for.
     """
     import pandas as pd
     import xarray as xr
@@ -608,8 +738,11 @@ def open_study(path):
     rows, note = run_table(study_dir, n_runs)
     ds = xr.Dataset(coords={"run": np.arange(n_runs), "time": time_values})
     n_t = time_values.size
-    bulk = _read_verified(zpath, rows, n_runs)
-    if bulk is not None:  # (run, channel, time); each channel a (run, time) view
+    bulk = None if lazy else _read_verified(zpath, rows, n_runs)
+    if lazy:  # each channel read on first use (_LazyBulk verified the chunks not stamped)
+        loader = _LazyBulk(study_dir, rows, n_runs, len(channels), n_t)
+        views = [loader.channel(k) for k in range(len(channels))]
+    elif bulk is not None:  # (run, channel, time); each channel a (run, time) view
         views = [bulk[:, k, :] for k in range(len(channels))]
     else:
         blocks = verify_rows(study_dir, rows, keep=True)
@@ -688,7 +821,7 @@ def open_study(path):
     ds.attrs.update(attrs)
     ds.attrs["group_columns"] = ",".join(dict.fromkeys(groups))
     ds.attrs["study_dir"] = str(study_dir.resolve())
-    ds.attrs["verified"] = 1  # channels in memory, every done run's chunk checked (see load_channels)
+    ds.attrs["verified"] = 1  # channels in memory (or read on first use), every done run's chunk checked (see load_channels)
     if note:
         ds.attrs["notes"] = note
     return ds

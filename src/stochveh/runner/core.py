@@ -492,7 +492,22 @@ def run_one(task: tuple[str, int] | tuple[str, int, float | None]) -> tuple[int,
             problem = exc.args[0] if isinstance(exc, StoreError) and exc.args else \
                 f"results.zarr: cannot store the results ({type(exc).__name__}: {' '.join(str(exc).split())[:160]})"
         return index, STORAGE, problem, wall
+    _digest(study_dir, index, block, checksum, *loaded)
     return index, "done", "", wall
+
+
+def _digest(study_dir: Path, index: int, block: np.ndarray, checksum: str, manifest: dict, rs: dict, tpl) -> None:
+    """The run's digest for the report (:mod:`stochveh.analysis.digest`), after the run is done:
+    a cache, so any problem only leaves it to the report to compute."""
+    try:
+        from ..analysis.digest import run_digest
+        from ..results.store import time_axis
+
+        hooks = manifest.get("template_hooks")
+        default = hooks.get("analysis_channels") if isinstance(hooks, dict) else getattr(tpl, "analysis_channels", lambda _p: None)(None)
+        run_digest(study_dir, index, block, checksum, manifest, time_axis(study_dir), default)
+    except Exception:  # noqa: BLE001 - never a failure of the run
+        pass
 
 
 def _record_failure(cat: Catalog, index: int, wall: float, reason: str) -> tuple[int, str, str, float]:
