@@ -99,8 +99,12 @@ def test_worker_digests_hold_the_analysis_values_of_each_history(study):
         assert d is not None, i  # every run's worker wrote its digest
         for k, ch in enumerate(spec["channels"]):
             x = ds[ch].values[i]
-            assert np.array_equal(d["scalars"][k], [reduce_time(x, m) for m in METRICS])
-            assert np.array_equal(d["windows"][k], [[reduce_time(x[w], m) for m in METRICS] for w in wins])
+            ref = np.asarray([reduce_time(x, m) for m in METRICS])
+            exact = [METRICS.index(m) for m in ("peak", "max", "min", "range", "last")]  # sums agree to rounding
+            assert np.array_equal(d["scalars"][k][exact], ref[exact])
+            np.testing.assert_allclose(d["scalars"][k], ref, rtol=1e-12, atol=1e-12 * np.abs(x).max())
+            np.testing.assert_allclose(d["windows"][k], [[reduce_time(x[w], m) for m in METRICS] for w in wins],
+                                       rtol=1e-12, atol=1e-12 * np.abs(x).max())
             _, dec = minmax_decimate(t, x, 250)
             assert np.array_equal(np.stack([d["bmin"][k], d["bmax"][k]], -1).ravel(), dec)
             cyc = rainflow_cycles(x)

@@ -144,3 +144,21 @@ def test_percentiles_of_sorted_are_numpys():
             x[int(rng.integers(0, n)), 0] = np.nan  # numpy: that column's percentiles are NaN
         qs = [float(v) for v in rng.uniform(0, 100, size=3)] + [0.0, 50.0, 100.0]
         np.testing.assert_array_equal(percentiles_of_sorted(np.sort(x, axis=0), qs), np.percentile(x, qs, axis=0))
+
+
+def test_resampled_ranks_are_rankdata_of_each_resample():
+    """The bootstrap's ranks by counting tie classes equal scipy's average ranks of every
+    resample, ties in the data and repeated draws included."""
+    from scipy.stats import rankdata
+
+    from stochveh.analysis.sensitivity import resampled_ranks
+
+    rng = np.random.default_rng(3)
+    z = rng.normal(size=(3, 17, 4))
+    z[:, :5, 1] = 0.25  # a tie block
+    z[2, :, 3] = np.round(z[2, :, 3])  # many ties
+    idx = rng.integers(0, 17, size=(40, 17))
+    got = resampled_ranks(z, idx).reshape(3, 40, 17, 4)
+    for g in range(3):
+        for b in range(40):
+            np.testing.assert_array_equal(got[g, b], rankdata(z[g, idx[b]], axis=0))

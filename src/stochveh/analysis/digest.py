@@ -13,7 +13,9 @@ digest is only used for the block it was computed from.
 
 Contents, per channel ``c`` of a run with ``n`` samples:
 
-* ``scalars`` (c, 8): :data:`METRICS` of the whole history (:func:`reduce_time`'s formulas);
+* ``scalars`` (c, 8): :data:`METRICS` of the whole history (:func:`reduce_time`'s definitions,
+  one compiled pass: min, max, peak, range and last exactly its values, the means, rms and
+  standard deviation to rounding);
 * ``finite`` (c,): every sample finite;
 * ``bmin``/``bmax`` (c, B): each of the ``B`` = :data:`BUCKETS` screen buckets' min and max
   (the buckets of :func:`stochveh.figspec.minmax_decimate`; absent when ``n <= 2 B``: then the
@@ -178,21 +180,108 @@ def _reduce(x: np.ndarray, axis: int = -1) -> np.ndarray:
         return np.stack([reduce_time(x, m, axis=axis) for m in METRICS], axis=-1)
 
 
+_KERNEL = None
+
+
+def _segments_kernel(x, lo, hi, edges, stats, bmin, bmax):  # pragma: no cover - compiled
+    """For each row of ``x`` and each segment [lo[s], hi[s]): the :data:`METRICS` into
+    ``stats[row, s]`` (peak, max, min, mean, rms, std (population, two passes), range, last;
+    NaN for a row with a non-finite value), and each bucket [edges[b], edges[b + 1])'s min and
+    max into ``bmin``/``bmax`` (when ``edges`` has more than one entry)."""
+    c, n = x.shape
+    for k in range(c):
+        finite = True
+        for i in range(n):
+            if not (x[k, i] - x[k, i] == 0.0):
+                finite = False
+                break
+        for s in range(lo.size):
+            a, b = lo[s], hi[s]
+            if not finite:
+                for j in range(8):
+                    stats[k, s, j] = np.nan
+                continue
+            mn = x[k, a]
+            mx = x[k, a]
+            sm = 0.0
+            sq = 0.0
+            for i in range(a, b):
+                v = x[k, i]
+                if v < mn:
+                    mn = v
+                if v > mx:
+                    mx = v
+                sm += v
+                sq += v * v
+            m = b - a
+            mean = sm / m
+            dv = 0.0
+            for i in range(a, b):
+                d = x[k, i] - mean
+                dv += d * d
+            stats[k, s, 0] = max(abs(mn), abs(mx))
+            stats[k, s, 1] = mx
+            stats[k, s, 2] = mn
+            stats[k, s, 3] = mean
+            stats[k, s, 4] = np.sqrt(sq / m)
+            stats[k, s, 5] = np.sqrt(dv / m)
+            stats[k, s, 6] = mx - mn
+            stats[k, s, 7] = x[k, b - 1]
+        for q in range(edges.size - 1):
+            mn = x[k, edges[q]]
+            mx = mn
+            for i in range(edges[q], edges[q + 1]):
+                v = x[k, i]
+                if v < mn or v != v:
+                    mn = v
+                if v > mx or v != v:
+                    mx = v
+            bmin[k, q] = mn
+            bmax[k, q] = mx
+
+
+def _kernel():
+    """:func:`_segments_kernel` compiled by numba (``@njit(cache=True)``) on the first digest."""
+    global _KERNEL
+    if _KERNEL is None:
+        from numba import njit
+
+        _KERNEL = njit(cache=True)(_segments_kernel)
+    return _KERNEL
+
+
 def compute_digest(block: np.ndarray, t: np.ndarray, spec: dict) -> dict[str, np.ndarray]:
-    """The digest of one run's ``block`` (channel, time) under ``spec`` (module docstring)."""
+    """The digest of one run's ``block`` (channel, time) under ``spec`` (module docstring).
+
+    Scalars and window scalars come from one compiled pass per segment (sums in sample order:
+    they agree with numpy's pairwise sums of :func:`~stochveh.analysis.reliability.reduce_time`
+    to rounding, about 1e-15 relative; min, max, peak, range and last exactly)."""
     from .fatigue import rainflow_cycles
 
-    x = np.asarray(block, dtype=np.float64)
-    n = x.shape[1]
-    out: dict[str, np.ndarray] = {"finite": np.isfinite(x).all(axis=1), "scalars": _reduce(x, axis=1)}
+    x = np.ascontiguousarray(block, dtype=np.float64)
+    c, n = x.shape
     edges = bucket_edges(n, spec["buckets"])
-    if edges is not None:
-        out["bmin"] = np.minimum.reduceat(x, edges[:-1], axis=-1)
-        out["bmax"] = np.maximum.reduceat(x, edges[:-1], axis=-1)
-    out["samples"] = x[:, sample_index(n, spec["buckets"])]
-    if spec.get("windows"):
-        wins = window_samples(t, np.asarray(spec["windows"], dtype=float))
+    wins = window_samples(t, np.asarray(spec["windows"], dtype=float)) if spec.get("windows") else []
+    if all(isinstance(w, slice) for w in wins):
+        lo = np.asarray([0] + [w.start for w in wins], dtype=np.int64)
+        hi = np.asarray([n] + [w.stop for w in wins], dtype=np.int64)
+        e = np.zeros(1, dtype=np.int64) if edges is None else edges.astype(np.int64)
+        stats = np.empty((c, lo.size, len(METRICS)))
+        nb = max(e.size - 1, 0)
+        bmin, bmax = np.empty((c, nb)), np.empty((c, nb))
+        _kernel()(x, lo, hi, e, stats, bmin, bmax)
+        out: dict[str, np.ndarray] = {"finite": np.isfinite(x).all(axis=1), "scalars": stats[:, 0].copy()}
+        if edges is not None:
+            out["bmin"], out["bmax"] = bmin, bmax
+        if wins:
+            out["windows"] = stats[:, 1:].copy()
+    else:  # a window that is not one stretch of samples (an unsorted time axis): numpy
+        out = {"finite": np.isfinite(x).all(axis=1), "scalars": _reduce(x, axis=1)}
+        if edges is not None:
+            out["bmin"] = np.minimum.reduceat(x, edges[:-1], axis=-1)
+            out["bmax"] = np.maximum.reduceat(x, edges[:-1], axis=-1)
         out["windows"] = np.stack([_reduce(x[:, w], axis=1) for w in wins], axis=1)
+    out["samples"] = x[:, sample_index(n, spec["buckets"])]
     fat = spec.get("fatigue") or {}
     for ch in fat.get("channels", []):
         k = spec["channels"].index(ch)

@@ -81,6 +81,31 @@ def average_ranks(z: np.ndarray, axis: int = -2) -> np.ndarray:
     return np.moveaxis(ranks, -1, axis)
 
 
+def resampled_ranks(z: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """:func:`average_ranks` (along the rows) of every bootstrap resample ``z[:, idx]`` of the
+    designs ``z`` (G, n, k), as (G * b, n, k) for ``idx`` (b, n), without sorting a resample:
+    the tie classes of each column of ``z`` are found once, and an element of class c gets in a
+    resample the rank S_c + (C_c + 1) / 2, with C_c the number of the resample's elements in
+    class c and S_c the number in lower classes (rankdata's 'average' method: the same
+    half-integers). ``z`` must be finite (the cleaned designs)."""
+    z = np.asarray(z, dtype=float)
+    g, n, k = z.shape
+    b = idx.shape[0]
+    order = np.argsort(z, axis=1, kind="stable")
+    srt = np.take_along_axis(z, order, axis=1)
+    dense = np.zeros(srt.shape, dtype=np.int64)
+    dense[:, 1:] = np.cumsum(srt[:, 1:] != srt[:, :-1], axis=1)
+    cls = np.empty_like(dense)
+    np.put_along_axis(cls, order, dense, axis=1)  # (g, n, k): each element's tie class 0..n-1
+    cr = np.moveaxis(cls, 2, 1)[:, None, :, idx]  # (g, 1, k, b, n) -> classes of each resample
+    cr = np.moveaxis(cr[:, 0], 2, 1)  # (g, b, k, n)
+    base = (np.arange(g * b * k, dtype=np.int64) * n).reshape(g, b, k, 1)
+    counts = np.bincount((cr + base).ravel(), minlength=g * b * k * n).reshape(g, b, k, n)
+    below = np.cumsum(counts, axis=-1) - counts
+    ranks = 0.5 * (2 * np.take_along_axis(below, cr, axis=-1) + np.take_along_axis(counts, cr, axis=-1) + 1)
+    return np.moveaxis(ranks, 2, 3).reshape(g * b, n, k)
+
+
 def _standardise(z: np.ndarray) -> np.ndarray:
     """Centre and scale along axis -2 (rows); constant columns become NaN."""
     mu = z.mean(axis=-2, keepdims=True)
@@ -89,7 +114,7 @@ def _standardise(z: np.ndarray) -> np.ndarray:
         return np.where(sd > 0, (z - mu) / np.where(sd > 0, sd, 1.0), np.nan)
 
 
-def _measures_batch(z: np.ndarray, ranked: bool) -> dict[str, np.ndarray]:
+def _measures_batch(z: np.ndarray, ranked: bool, ranks: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """``z`` (B, n, d+1), output in the last column. Returns arrays (B, d) per measure + 'r2' (B,).
 
     Partial correlations come from the regression rather than from the inverse of the joint
@@ -102,7 +127,7 @@ def _measures_batch(z: np.ndarray, ranked: bool) -> dict[str, np.ndarray]:
     of the others (``beta_j = 0``, ``R^2 = 1``) is undefined (NaN). Collinear factors (a
     singular ``C``) make every PCC/SRC of that resample undefined (NaN)."""
     if ranked:
-        z = average_ranks(z, axis=-2)
+        z = average_ranks(z, axis=-2) if ranks is None else ranks
     zs = _standardise(z)
     n = z.shape[-2]
     d = z.shape[-1] - 1
@@ -141,15 +166,17 @@ _LINEAR = {"pearson": "simple", "pcc": "partial", "src": "src", "r2_src": "r2"}
 _RANKED = {"spearman": "simple", "prcc": "partial", "srrc": "src", "r2_srrc": "r2"}
 
 
-def _all_measures(z: np.ndarray, measures=CORRELATION_MEASURES) -> dict[str, np.ndarray]:
+def _all_measures(z: np.ndarray, measures=CORRELATION_MEASURES, ranks=None) -> dict[str, np.ndarray]:
     """Every measure of ``measures`` (and its R^2) for each of the B designs in ``z`` (B, n, d+1);
     the linear or the rank pass is skipped when no measure needs it (each is computed on its own,
-    so the values do not depend on which others are asked for)."""
+    so the values do not depend on which others are asked for). ``ranks``: a callable giving
+    ``z``'s average ranks (:func:`resampled_ranks` for bootstrap resamples), called only when a
+    rank measure is asked for."""
     out = {}
     want = set(measures) | {"r2_" + m for m in measures if m in ("src", "srrc")}
     for table, ranked in ((_LINEAR, False), (_RANKED, True)):
         if want & set(table):
-            res = _measures_batch(z, ranked=ranked)
+            res = _measures_batch(z, ranked=ranked, ranks=ranks() if ranked and ranks is not None else None)
             out.update({k: res[v] for k, v in table.items()})
     return out
 
@@ -256,7 +283,7 @@ def _correlation_batch(items, measures, n_boot: int, conf: float, seed) -> list:
             parts: dict[str, list[np.ndarray]] = {m: [] for m in measures}
             for idx in draws:
                 zb = z[:, idx].reshape(len(ks) * idx.shape[0], n, d + 1)
-                res = _all_measures(zb, measures)
+                res = _all_measures(zb, measures, ranks=lambda idx=idx: resampled_ranks(z, idx))
                 for m in measures:
                     parts[m].append(res[m].reshape(len(ks), idx.shape[0], d))
             boots = {m: np.concatenate(parts[m], axis=1) for m in measures}
