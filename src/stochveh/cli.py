@@ -144,7 +144,8 @@ def _finish(summary) -> None:
         typer.echo("interrupted: finished runs are kept; run the same command again to resume", err=True)
         raise typer.Exit(130)
     if summary.report:
-        typer.echo(f"report: {summary.report}")
+        took = summary.extra.get("report_seconds")
+        typer.echo(f"report: {summary.report}" + (f" (written in {took:.1f} s)" if took is not None else ""))
     raise typer.Exit(1 if c["failed"] else 0)
 
 

@@ -256,7 +256,7 @@ def compute_digest(block: np.ndarray, t: np.ndarray, spec: dict) -> dict[str, np
     Scalars and window scalars come from one compiled pass per segment (sums in sample order:
     they agree with numpy's pairwise sums of :func:`~stochveh.analysis.reliability.reduce_time`
     to rounding, about 1e-15 relative; min, max, peak, range and last exactly)."""
-    from .fatigue import rainflow_cycles
+    from .rainflow import rainflow_cycles
 
     x = np.ascontiguousarray(block, dtype=np.float64)
     c, n = x.shape

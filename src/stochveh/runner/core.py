@@ -869,7 +869,9 @@ def run_study(study: Path | str, out: Path | str | None = None, overrides=None, 
         if report and not summary.interrupted and spec.raw.outputs.report:
             from ..report.html import write_report
 
+            t0 = time.perf_counter()
             summary.report = write_report(sr.dir)
+            summary.extra["report_seconds"] = time.perf_counter() - t0
     return summary
 
 
