@@ -165,6 +165,12 @@ def test_report_from_digests_reads_no_history_and_equals_the_report_from_the_sto
     # a digest that belongs to another chunk (copied from run 1) and a damaged one are not used
     shutil.copy(out / "runs" / "r000001" / DIGEST_FILE, out / "runs" / "r000002" / DIGEST_FILE)
     (out / "runs" / "r000003" / DIGEST_FILE).write_bytes(b"SVDIGEST\x00garbage")
+    # a digest whose header is right but whose arrays are not what the spec prescribes
+    from stochveh.analysis.digest import decode, encode
+
+    head, arrays = decode((out / "runs" / "r000004" / DIGEST_FILE).read_bytes())
+    arrays = dict(arrays, scalars=arrays["scalars"][:1])
+    (out / "runs" / "r000004" / DIGEST_FILE).write_bytes(encode(arrays, head["checksum"], head["spec"]))
     assert _snapshot(out) == ref
 
 

@@ -337,16 +337,40 @@ def write_digest(study_dir: Path, index: int, digest: dict, checksum: str, spec_
     atomic_write(digest_path(study_dir, index), encode(digest, checksum, spec_key), fsync=False)
 
 
-def read_digest(study_dir: Path, index: int, checksum: str, spec_key: str) -> dict[str, np.ndarray] | None:
+def read_digest(study_dir: Path, index: int, checksum: str, spec_key: str, spec: dict | None = None) -> dict[str, np.ndarray] | None:
     """Run ``index``'s digest when it was computed from the block with ``checksum`` under the
-    spec ``spec_key``; None otherwise (missing, unreadable, stale)."""
+    spec ``spec_key`` (and, given ``spec``, holds the arrays it prescribes); None otherwise
+    (missing, unreadable, stale, malformed)."""
     try:
         head, arrays = decode(digest_path(study_dir, index).read_bytes())
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
-    if head.get("checksum") != checksum or head.get("spec") != spec_key:
+    if not isinstance(head, dict) or head.get("checksum") != checksum or head.get("spec") != spec_key:
+        return None
+    if spec is not None and not _well_formed(arrays, spec):
         return None
     return arrays
+
+
+def _well_formed(a: dict, spec: dict) -> bool:
+    c, n, nb = len(spec["channels"]), spec["n_time"], spec["buckets"]
+    want = {"finite": ((c,), "b"), "scalars": ((c, len(METRICS)), "f"), "samples": ((c, sample_index(n, nb).size), "f")}
+    if bucket_edges(n, nb) is not None:
+        want["bmin"] = want["bmax"] = ((c, nb), "f")
+    if spec.get("windows"):
+        want["windows"] = ((c, len(spec["windows"]) - 1, len(METRICS)), "f")
+    for name, (shape, kind) in want.items():
+        v = a.get(name)
+        if v is None or v.shape != shape or v.dtype.kind != kind:
+            return False
+    for ch in (spec.get("fatigue") or {}).get("channels", []):
+        v = a.get(f"cycles/{ch}")
+        k = spec["channels"].index(ch) if ch in spec["channels"] else -1
+        if v is None and k >= 0 and a["finite"][k]:
+            return False
+        if v is not None and (v.ndim != 2 or v.shape[0] != 3 or v.dtype.kind != "f"):
+            return False
+    return True
 
 
 def run_digest(study_dir: Path, index: int, block: np.ndarray, checksum: str, manifest: dict, t: np.ndarray,
@@ -436,7 +460,7 @@ def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing
     for i in np.flatnonzero(status == "done"):
         i = int(i)
         ck = sums.get(i)
-        d = read_digest(study_dir, i, ck, key) if ck else None
+        d = read_digest(study_dir, i, ck, key, spec) if ck else None
         if d is None:
             missing.append(i)
         else:
