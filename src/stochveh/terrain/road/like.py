@@ -33,7 +33,10 @@ Coherence between tracks
     (:func:`deconvolve_coherence`: the estimate is a ratio of smeared spectra) and linear in
     the spacing (:class:`GridCoherence`); without a deconvolved PSD, the 1/3-octave table
     (:class:`TabulatedCoherence`). Each per-frequency cross-spectral matrix is made positive
-    semi-definite by the synthesis.
+    semi-definite by the synthesis. Before the deconvolution, the measured value is moved to the
+    ratio-of-means coherence whose ratio estimates have it as their mean (the estimator's
+    first-order bias over the synthesised field's effective number of segments,
+    :func:`estimator_coherence_target`; records of more than one Welch segment).
 
 Sections (non-stationarity)
     ``sections = "measured"``: the stationary field uses the *stationarised* quantile function,
@@ -47,8 +50,10 @@ Sections (non-stationarity)
     the pooled marginal.
 
 Trend (``trend = "measured"``, when the statistics carry one: ``road analyze --trend-cutoff``)
-    The residual's statistics are synthesised as above and the measured deterministic trend is
-    added (:func:`trend_at`).
+    The residual's statistics are synthesised as above, the trend-residual cross term of the
+    measured PSD (``W(z) - W(T) - W(R)``, :func:`trend_cross_statistics`) as a second,
+    independent Gaussian field with the road's coherence and envelope, and the measured
+    deterministic trend is added (:func:`trend_at`).
 
 Limits: a realisation cannot carry wavelengths longer than the Welch segment of the
 measurement (10 m for the Belgian-block patch: nothing below 0.1 cycles/m is known), nor
@@ -59,13 +64,13 @@ from __future__ import annotations
 
 import hashlib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.stats import norm
 
 from .grid import GridOptions, RegularGridRoad
-from .statistics import ACTIVE_ENVELOPE, RoadStatistics
+from .statistics import ACTIVE_ENVELOPE, RoadStatistics, segment_psd
 from .synthesis import COHERENCE_PRESETS, TargetPsd, TopographySpec, fft_period, centreline, synthesize_tracks
 
 _K_TERMS = 60
@@ -513,6 +518,86 @@ def deconvolve_coherence(n: np.ndarray, measured: np.ndarray, nu: np.ndarray, sp
     return out
 
 
+#: half-width [Welch bins] of the window power that :func:`segment_power_count` sums over
+SEGMENT_POWER_BINS = 40
+
+
+def segment_power_count(n: np.ndarray, nu: np.ndarray, spectrum: np.ndarray, nper: int, du: float,
+                        envelope: np.ndarray | None = None, record: int | None = None) -> np.ndarray | None:
+    """Effective number of Welch segments ``(sum_s P_s)^2 / sum_s P_s^2`` at the frequencies ``n``,
+    P_s the expected power of segment s of the field ``a(s) y(s)`` (y stationary with the one-sided
+    ``spectrum`` on ``nu``, envelope a): the segment's window times its stretch of the envelope,
+    as in :func:`welch_kernel`. ``None`` for a record of a single segment: the estimate is then
+    one periodogram, with no average over segments for a first-order expansion to hold about."""
+    from scipy.signal import get_window
+
+    if record is None or record - nper < max(nper // 2, 1):
+        return None
+    w = get_window("hann", nper)
+    env = np.ones(record) if envelope is None else np.asarray(envelope, float)[:record]
+    starts = list(range(0, record - nper + 1, max(nper // 2, 1))) or [0]
+    n = np.asarray(n, float)
+    dnu = float(nu[1] - nu[0])
+    pad = 1 << int(math.ceil(math.log2(max(64 * nper, int(8.0 / (dnu * du))))))
+    df = 1.0 / (pad * du)
+    # the window's power |W|^2 within SEGMENT_POWER_BINS Welch bins of n_k only (a ratio of
+    # segment powers; the full kernel of welch_kernel costs seconds on a 505 m record)
+    half = int(math.ceil(SEGMENT_POWER_BINS / (nper * du * dnu)))
+    j = np.rint((n - nu[0]) / dnu).astype(np.int64)[:, None] + np.arange(-half, half + 1)[None, :]
+    ok = (j >= 0) & (j < nu.size)
+    jj = np.clip(j, 0, nu.size - 1)
+    near = np.abs(n[:, None] - nu[jj]) / df  # positions on the padded FFT grid
+    mirror = (n[:, None] + nu[jj]) / df
+    s_band = np.where(ok, spectrum[jj], 0.0)
+    p = []
+    for s0 in starts:
+        pw = np.abs(np.fft.rfft(w * env[s0:s0 + nper], n=pad)) ** 2
+        grid = np.arange(pw.size, dtype=float)
+        k = np.interp(near, grid, pw, right=0.0) + np.interp(mirror, grid, pw, right=0.0)
+        p.append(np.sum(k * s_band, axis=1))
+    p = np.array(p)
+    sq = np.sum(p**2, axis=0)
+    return np.where(sq > 0, np.sum(p, axis=0) ** 2 / np.where(sq > 0, sq, 1.0), 1.0)
+
+
+def coherence_ratio_bias(rho: np.ndarray, spacings: np.ndarray, offsets: np.ndarray, n_eff: np.ndarray) -> np.ndarray:
+    """Bias ``E rho_hat - rho`` of the coherence estimator of :func:`~.statistics.road_statistics`
+    (co-spectrum averaged over the track pairs of a spacing, divided by the auto-spectrum averaged
+    over all tracks, both summed over the Welch segments) for a Gaussian field of real lateral
+    correlation ``R(n)`` (:func:`lateral_correlation_matrices` of ``rho``) and ``n_eff`` effective
+    segments, to first order (delta method; complex circular segment spectra X ~ CN(0, P_s R)):
+    with the quadratic forms N = X^H A X (A: the pair average of a spacing) and D = X^H B X
+    (B = I / n_tracks), ``E[N/D] - E N / E D ~ (tr(A R) tr(B R B R) - tr(A R B R)) / n_eff``.
+    One pair: ``-rho (1 - rho^2) / (2 n_eff)``. A ratio of few-segment estimates lies below the
+    ratio of their means. Returns (n_spacings, n)."""
+    r = lateral_correlation_matrices(rho, spacings, offsets)  # (n, N, N)
+    nt = offsets.size
+    r2 = r @ r
+    tr_r2 = np.einsum("fii->f", r2) / nt**2
+    d = np.abs(offsets[:, None] - offsets[None, :])
+    out = np.empty_like(np.asarray(rho, float))
+    tol = 1e-9 * max(float(spacings[-1]), 1.0)
+    for i, b in enumerate(spacings):
+        a = np.triu(np.abs(d - b) <= tol, 1).astype(float)
+        npairs = a.sum()
+        if npairs == 0:
+            out[i] = 0.0
+            continue
+        a = 0.5 * (a + a.T) / npairs
+        out[i] = (np.einsum("jl,flj->f", a, r) * tr_r2 - np.einsum("jl,flj->f", a, r2) / nt) / n_eff
+    return out
+
+
+def estimator_coherence_target(rho_meas: np.ndarray, spacings: np.ndarray, offsets: np.ndarray, n_eff: np.ndarray,
+                               iterations: int = 8) -> np.ndarray:
+    """The ratio-of-means coherence whose estimates have the mean ``rho_meas``: the fixed point
+    ``rho = clip(rho_meas - bias(rho), -1, 1)`` of :func:`coherence_ratio_bias`."""
+    rho = np.clip(np.asarray(rho_meas, float), -1.0, 1.0)
+    for _ in range(iterations):
+        rho = np.clip(rho_meas - coherence_ratio_bias(rho, spacings, offsets, n_eff), -1.0, 1.0)
+    return rho
+
+
 class GridCoherence:
     """Callable ``rho(n, b)`` from a coherence tabulated on a frequency grid for the measured
     spacings: linear in n (held beyond the grid) and in b (rho = 1 at b = 0, held beyond the
@@ -537,16 +622,54 @@ class GridCoherence:
         return np.interp(n, self.nu, at_b)
 
 
+def trend_cross_statistics(stats: RoadStatistics) -> RoadStatistics | None:
+    """Statistics of the part of the measured PSD that neither the trend nor the residual
+    carries: their cross term, as the second, Gaussian component of the stochastic part of a
+    family with the measured trend (``None`` when it has no power).
+
+    The Welch estimate is quadratic in the heights: for ``z = T + R`` (trend, residual),
+    ``W(z) = W(T) + W(R) + 2 Re C(T, R)``, C the cross-spectrum of the two records (the
+    segments' windowed spectra, :func:`~.statistics.segment_psd`). T and R are two filterings
+    of the same heights, coherent where the trend's low-pass is neither 0 nor 1, and inside a
+    Welch segment that holds a step or a ramp corner the smooth trend and the sharp residual
+    are coherent too: on the Horstwalde track 2 Re C is 40 % of W(z) in the 0.2 cycles/m octave
+    and 23 % in the 0.4 one. A residual synthesised independently of the (deterministic) trend
+    has no such term, so the family ``T + R'`` carries ``W(T) + E W(R')`` only. The missing
+    power ``2 Re C = W(z) - W(T) - W(R)`` is a difference of deterministic quantities, all
+    estimated by the same estimator (no difference of estimates of independent records): it
+    is synthesised as an independent Gaussian field with this PSD (its positive part, inside
+    the fitted band; below the band it would be a cancellation of the trend's power) and the
+    road's measured coherence and section envelope, because it lives where the trend's ramps
+    and the residual's corners meet, not at the residual's corners only. The residual keeps
+    its own statistics (PSD, marginal, coherence, envelope)."""
+    res = stats.residual
+    if res is None or stats.trend is None:
+        raise ValueError("the statistics carry no trend")
+    nper = int(round(stats.segment_length / stats.du))
+    w_t = segment_psd(stats.trend, stats.du, nper)
+    if w_t.shape != stats.psd.shape or res.psd.shape != stats.psd.shape:
+        raise ValueError("the trend, the residual and the road must share the Welch frequencies")
+    lo, hi = stats.band
+    tol = 1e-9 * float(stats.n[-1])
+    inside = (stats.n >= lo - tol) & (stats.n <= hi + tol)
+    cross = np.where(inside, stats.psd - w_t - res.psd, 0.0)
+    if not np.any(cross > 0):
+        return None
+    # the table needs positive values (the deconvolution keeps zeros at zero)
+    psd = np.maximum(cross, 1e-12 * float(np.max(cross)))
+    return replace(stats, name=f"{stats.name}-trend-residual-cross", psd=psd, trend=None, residual=None)
+
+
 def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
     """A realisation statistically equivalent to ``stats`` (module docstring); deterministic in
     ``(stats, spec, seed)`` (int or SeedSequence)."""
     ss = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
-    s_rough, s_topo = ss.spawn(2)
+    s_rough, s_topo, s_cross = ss.spawn(3)  # the first two as without the cross term's stream
     if spec.trend not in ("measured", "none"):
         raise ValueError(f"trend must be 'measured' or 'none', got {spec.trend!r}")
     whole = stats
     if spec.trend == "measured" and stats.residual is not None and stats.trend is not None:
-        stats = stats.residual  # synthesise the stochastic residual; the measured trend is added below
+        stats = stats.residual  # synthesise the stochastic residual; the cross term and the measured trend are added below
     length = float(spec.length or stats.length)
     du = float(spec.du or stats.du)
     offsets = stats.offsets if spec.offsets is None else np.atleast_1d(np.asarray(spec.offsets, float))
@@ -606,7 +729,12 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
         if spec.coherence == "measured":
             # the measured coherence as the expected estimate of the same Welch window
             if "coherence" not in memo:
-                memo["coherence"] = deconvolve_coherence(stats.n, stats.coherence, nu[1:], s_nu, kern)
+                rho_m = stats.coherence
+                n_eff = segment_power_count(stats.n, nu[1:], s_nu, nper, du, memo.get("envelope"),
+                                            int(round(stats.length / du)) + 1)
+                if n_eff is not None:  # the mean of the ratio estimates, not the ratio of the means (first order)
+                    rho_m = estimator_coherence_target(stats.coherence, stats.spacings, stats.offsets, n_eff)
+                memo["coherence"] = deconvolve_coherence(stats.n, rho_m, nu[1:], s_nu, kern)
             coh = GridCoherence(nu[1:], stats.spacings, memo["coherence"])
     else:
         psd = TargetPsd(table=(stats.n, target), steps=True)
@@ -636,6 +764,11 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
         ramp = np.clip((s - spec.lead_in) / spec.lead_in, 0.0, 1.0)
         z *= (0.5 - 0.5 * np.cos(np.pi * ramp))[:, None]
     if stats is not whole:
+        cross = trend_cross_statistics(whole)
+        if cross is not None:  # the trend-residual cross term: an independent Gaussian component
+            part = make_like(cross, replace(spec, length=length, du=du, offsets=offsets, marginal="gaussian", trend="none",
+                                            topography=TopographySpec()), s_cross)
+            z += np.asarray(part.z)[:, np.argsort(np.argsort(offsets))]
         z += trend_at(whole, s, offsets)
     topo = spec.topography
     x = y = zr = None
@@ -650,4 +783,5 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
 
 __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
            "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
-           "section_kernel", "calibrate_envelope_for_estimator"]
+           "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics",
+           "segment_power_count", "coherence_ratio_bias", "estimator_coherence_target"]
