@@ -6,7 +6,6 @@ exports, fatigue, sensitivity and reliability figures.
 """
 
 import os as _os
-from importlib.metadata import PackageNotFoundError, version
 
 
 def _numba_cache_dir() -> None:
@@ -65,10 +64,19 @@ def _prune_numba_caches(base, keep: int = 4, max_age_days: float = 14.0) -> list
 
 _numba_cache_dir()
 
-try:
-    __version__ = version("stochveh")
-except PackageNotFoundError:  # running from a source tree without installation
-    __version__ = "0.0.0+src"
+def __getattr__(name: str):
+    """``__version__`` on first use: importlib.metadata's lookup (about 30 ms) is paid only by the
+    commands that record or print the version, not by every import (PEP 562)."""
+    if name == "__version__":
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            v = version("stochveh")
+        except PackageNotFoundError:  # running from a source tree without installation
+            v = "0.0.0+src"
+        globals()["__version__"] = v
+        return v
+    raise AttributeError(f"module 'stochveh' has no attribute {name!r}")
 
 
 def open_study(path):
