@@ -269,21 +269,10 @@ def test_report_in_two_processes_equals_report_in_one(study):
     """With interactive figures, fatigue and reliability are computed in a forked process: the
     page (up to the figure element numbers and the time stamp) and every figure file are the
     same as when everything runs in one process."""
-    import re
-
-    from stochveh.report.html import write_report
+    from report_snapshot import snapshot
 
     _, out, _ = study
-
-    def snapshot(jobs):
-        page = write_report(out, jobs=jobs, figures="interactive", force=True).read_text()
-        page = re.sub(r"fig-\d+-", "fig-N-", page)
-        page = re.sub(r"<td>report written</td><td>[^<]*</td>", "", page)
-        figs = {p.name: re.sub(r'^stochvehFigure\("fig-\d+-', 'stochvehFigure("fig-N-', p.read_text())
-                for p in sorted((out / "report" / "figures").glob("*.js"))}
-        return page, figs
-
-    one, two = snapshot(1), snapshot(2)
+    one, two = snapshot(out, 1, "interactive"), snapshot(out, 2, "interactive")
     assert one[0] == two[0] and one[1] == two[1] and len(one[1]) >= 1
 
 

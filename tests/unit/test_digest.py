@@ -7,7 +7,6 @@ made from the store, and a digest that does not belong to the chunk on disk is n
 
 from __future__ import annotations
 
-import re
 import shutil
 
 import numpy as np
@@ -134,14 +133,9 @@ def test_screen_view_is_the_ensemble_of_the_histories(study):
 
 
 def _snapshot(out):
-    from stochveh.report.html import write_report
+    from report_snapshot import snapshot
 
-    page = write_report(out, jobs=1, force=True).read_text()
-    page = re.sub(r"fig-\d+-", "fig-N-", page)
-    page = re.sub(r"<td>report written</td><td>[^<]*</td>", "", page)
-    figs = {p.name: re.sub(r'^stochvehFigure\("fig-\d+-', 'stochvehFigure("fig-N-', p.read_text())
-            for p in sorted((out / "report" / "figures").glob("*.js"))}
-    return page, figs
+    return snapshot(out)
 
 
 def test_report_from_digests_reads_no_history_and_equals_the_report_from_the_store(study, tmp_path, monkeypatch):
