@@ -9,65 +9,16 @@ import csv
 import numpy as np
 import pytest
 
-STUDY = """\
-type = "study"
-name = "qc-small"
-seed = 11
-[model]
-template = "quarter_car"
-preset = "truck_front_corner"
-[scenario]
-duration = "2 s"
-speed = "40 km/h"
-output_rate = "100 Hz"
-[terrain]
-kind = "iso8608"
-class = "D"
-[design]
-method = "lhs"
-samples = 6
-include_nominal = true
-[[factors]]
-path = "spring.rate"
-dist = "normal"
-std = 0.05
-tags = ["stiffness"]
-[[factors]]
-path = "damper.scale"
-dist = "uniform"
-rel = 0.10
-tags = ["damping"]
-[grid]
-"scenario.speed" = ["17 mph", "30 mph"]
-[degrade]
-nominal = { damping = 0.70 }
-[outputs]
-channels = ["spring_force", "damper_force", "sprung_accel"]
-[execution]
-jobs = 1
-[analysis]
-[analysis.fatigue]
-sn = { detail_category = "71 MPa", m = 3 }
-transfer = { spring_force = 5.0e3, damper_force = 5.0e3 }
-[analysis.sensitivity]
-n_boot = 100
-n_windows = 4
-[analysis.reliability]
-n_boot = 50
-"""
+from report_helpers import run_small, small_qc
+
+STUDY = small_qc("qc-small", 11, "2 s", 6, grid=True, jobs=1, damper_transfer="5.0e3", n_boot=100, n_boot_rel=50)
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     from stochveh import open_study
-    from stochveh.runner import run_study
 
-    tmp = tmp_path_factory.mktemp("qcs")
-    f = tmp / "qc.toml"
-    f.write_text(STUDY)
-    out = tmp / "out"
-    s = run_study(f, out=out, progress=False, report=False)
-    assert s.counts["done"] == 28
+    f, out = run_small(tmp_path_factory, "qcs", STUDY, 28)
     return f, out, open_study(out)
 
 
@@ -269,7 +220,7 @@ def test_report_in_two_processes_equals_report_in_one(study):
     """With interactive figures, fatigue and reliability are computed in a forked process: the
     page (up to the figure element numbers and the time stamp) and every figure file are the
     same as when everything runs in one process."""
-    from report_snapshot import snapshot
+    from report_helpers import snapshot
 
     _, out, _ = study
     one, two = snapshot(out, 1, "interactive"), snapshot(out, 2, "interactive")

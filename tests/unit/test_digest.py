@@ -12,62 +12,15 @@ import shutil
 import numpy as np
 import pytest
 
-STUDY = """\
-type = "study"
-name = "qc-digest"
-seed = 5
-[model]
-template = "quarter_car"
-preset = "truck_front_corner"
-[scenario]
-duration = "8 s"
-speed = "40 km/h"
-output_rate = "100 Hz"
-[terrain]
-kind = "iso8608"
-class = "D"
-[design]
-method = "lhs"
-samples = 5
-include_nominal = true
-[[factors]]
-path = "spring.rate"
-dist = "normal"
-std = 0.05
-[[factors]]
-path = "damper.scale"
-dist = "uniform"
-rel = 0.10
-tags = ["damping"]
-[degrade]
-nominal = { damping = 0.70 }
-[outputs]
-channels = ["spring_force", "damper_force", "sprung_accel"]
-[execution]
-jobs = 2
-[analysis]
-[analysis.fatigue]
-sn = { detail_category = "71 MPa", m = 3 }
-transfer = { spring_force = 5.0e3, damper_force = -2.0e3 }
-[analysis.sensitivity]
-n_boot = 20
-n_windows = 4
-[analysis.reliability]
-n_boot = 20
-"""
+from report_helpers import run_small, small_qc
+
+# 8 s at 100 Hz: longer than 2 x 250 screen buckets; a negative load-to-stress factor
+STUDY = small_qc("qc-digest", 5, "8 s", 5, grid=False, jobs=2, damper_transfer="-2.0e3", n_boot=20, n_boot_rel=20)
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
-    from stochveh.runner import run_study
-
-    tmp = tmp_path_factory.mktemp("dig")
-    f = tmp / "qc.toml"
-    f.write_text(STUDY)
-    out = tmp / "out"
-    s = run_study(f, out=out, progress=False, report=False)
-    assert s.counts["done"] == 12
-    return out
+    return run_small(tmp_path_factory, "dig", STUDY, 12)[1]
 
 
 def _spec(out, ds):
@@ -133,7 +86,7 @@ def test_screen_view_is_the_ensemble_of_the_histories(study):
 
 
 def _snapshot(out):
-    from report_snapshot import snapshot
+    from report_helpers import snapshot
 
     return snapshot(out)
 
