@@ -253,16 +253,17 @@ def _kernel():
 def compute_digest(block: np.ndarray, t: np.ndarray, spec: dict) -> dict[str, np.ndarray]:
     """The digest of one run's ``block`` (channel, time) under ``spec`` (module docstring).
 
-    Scalars and window scalars come from one compiled pass per segment (sums in sample order:
-    they agree with numpy's pairwise sums of :func:`~stochveh.analysis.reliability.reduce_time`
-    to rounding, about 1e-15 relative; min, max, peak, range and last exactly)."""
+    For a history longer than ``2 buckets`` samples the scalars and window scalars come from one
+    compiled pass per segment (sums in sample order: they agree with numpy's pairwise sums of
+    :func:`~stochveh.analysis.reliability.reduce_time` to rounding, about 1e-15 relative; min,
+    max, peak, range and last exactly); a shorter one gets reduce_time's own values."""
     from .rainflow import rainflow_cycles
 
     x = np.ascontiguousarray(block, dtype=np.float64)
     c, n = x.shape
     edges = bucket_edges(n, spec["buckets"])
     wins = window_samples(t, np.asarray(spec["windows"], dtype=float)) if spec.get("windows") else []
-    if all(isinstance(w, slice) for w in wins):
+    if n > 2 * spec["buckets"] and all(isinstance(w, slice) for w in wins):  # long histories: compiled
         lo = np.asarray([0] + [w.start for w in wins], dtype=np.int64)
         hi = np.asarray([n] + [w.stop for w in wins], dtype=np.int64)
         e = np.zeros(1, dtype=np.int64) if edges is None else edges.astype(np.int64)
@@ -275,12 +276,14 @@ def compute_digest(block: np.ndarray, t: np.ndarray, spec: dict) -> dict[str, np
             out["bmin"], out["bmax"] = bmin, bmax
         if wins:
             out["windows"] = stats[:, 1:].copy()
-    else:  # a window that is not one stretch of samples (an unsorted time axis): numpy
+    else:  # short histories (no numba import for a one-value python study), or a window that is not
+        # one stretch of samples: numpy, reduce_time's own values
         out = {"finite": np.isfinite(x).all(axis=1), "scalars": _reduce(x, axis=1)}
         if edges is not None:
             out["bmin"] = np.minimum.reduceat(x, edges[:-1], axis=-1)
             out["bmax"] = np.maximum.reduceat(x, edges[:-1], axis=-1)
-        out["windows"] = np.stack([_reduce(x[:, w], axis=1) for w in wins], axis=1)
+        if wins:
+            out["windows"] = np.stack([_reduce(x[:, w], axis=1) for w in wins], axis=1)
     out["samples"] = x[:, sample_index(n, spec["buckets"])]
     fat = spec.get("fatigue") or {}
     for ch in fat.get("channels", []):
