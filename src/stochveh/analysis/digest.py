@@ -436,10 +436,6 @@ class Digests:
                 self.windows[i] = d["windows"]
             for ch in self.cycles:
                 self.cycles[ch][i] = d.get(f"cycles/{ch}")
-        self.runs = np.asarray(sorted(per_run), dtype=np.int64)
-
-    def metric(self, channel: str, metric: str) -> np.ndarray:
-        return self.scalars[:, self.channels.index(channel), METRICS.index(metric)]
 
 
 def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing: bool = True) -> Digests:
