@@ -286,3 +286,30 @@ def test_report_sections_analyse_each_group(tmp_path):
     # peak (amplitude 1 kN x 1.25 plus the drift 200 N x 0.5 = 1350 N), not the heavy one's 3120 N
     assert secs["Reliability"].count("1620 (1.2 × nominal of original)") == 2 and "3120" not in secs["Reliability"]
     assert (tmp_path / "figures" / "sensitivity_tornado_force.png").is_file()
+
+
+def test_time_resolved_sobol_follows_the_closed_form():
+    """Histories y(t) = a (1 - t/T) + b t/T on a Saltelli design of a, b, c ~ U(0, 1): the mean
+    of window w is a (1 - s_w) + b s_w (s_w the window's mean t/T), so S1_a = (1 - s)^2 /
+    ((1 - s)^2 + s^2) and c has no effect; the window outputs come from one pass over the
+    histories (or the runs' digests in a report)."""
+    from stochveh.uq.salib_designs import saltelli_design
+
+    n, d = 512, 3
+    u = saltelli_design(n, d, np.random.default_rng(1), calc_second_order=False)
+    t = np.linspace(0.0, 4.0, 401)
+    s = t / t[-1]
+    y = u[:, :1] * (1 - s) + u[:, 1:2] * s
+    m = u.shape[0]
+    ds = xr.Dataset(
+        {"y": (("run", "time"), y, {"units": "1"}), "design": (("run", "factor"), u), "unit_design": (("run", "factor"), u),
+         "status": ("run", np.array(["done"] * m, dtype=object)), "sample": ("run", np.arange(m))},
+        coords={"run": np.arange(m), "time": t, "factor": ["a", "b", "c"]},
+        attrs={"design_method": "saltelli", "design_options": json.dumps({"samples": n, "calc_second_order": False})},
+    )
+    tr = sens.time_resolved_sensitivity(ds, "y", n_windows=4, metric="mean", method="sobol", index="S1")
+    sw = np.array([s[(t >= lo) & ((t < hi) if k < 3 else (t <= hi))].mean()
+                   for k, (lo, hi) in enumerate(zip(tr["window_start"].values, tr["window_end"].values))])
+    np.testing.assert_allclose(tr.sel(factor="a").values, (1 - sw) ** 2 / ((1 - sw) ** 2 + sw**2), atol=0.06)
+    np.testing.assert_allclose(tr.sel(factor="b").values, sw**2 / ((1 - sw) ** 2 + sw**2), atol=0.06)
+    assert np.all(np.abs(tr.sel(factor="c").values) < 0.05)

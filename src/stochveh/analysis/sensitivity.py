@@ -756,10 +756,10 @@ def time_resolved_sensitivity(
     sel = None
     if method == "correlation":  # every window and group at once: the numbers of one call per window and group
         sel = _time_resolved_correlation(ds, channel, metric, edges, gsel, names, index, seed, vals)
+    if method != "correlation":  # every window's per-run output at once (from the runs' digests in a report)
+        yw, sel = _window_outputs(ds, channel, metric, edges)
     for w in range(edges.size - 1 if method != "correlation" else 0):
-        lo, hi = edges[w], edges[w + 1]
-        win = (lo, hi) if w == edges.size - 2 else (lo, hi - 1e-12 * max(1.0, abs(hi)))
-        yv, sel = study_output(ds, channel, metric, win)
+        yv = yw[w]
         for gi, g in enumerate(gsel):
             try:
                 if method == "correlation":
