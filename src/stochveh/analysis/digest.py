@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import struct
 from pathlib import Path
 
@@ -313,10 +314,10 @@ def encode(digest: dict[str, np.ndarray], checksum: str, spec_key: str) -> bytes
 
 def decode(raw: bytes) -> tuple[dict, dict[str, np.ndarray]]:
     """(header, arrays) of a digest file; ValueError when it is not one or is cut short."""
-    if raw[:8] != _MAGIC or len(raw) < 16:
+    if bytes(raw[:8]) != _MAGIC or len(raw) < 16:
         raise ValueError("not a stochveh digest")
     (hl,) = struct.unpack("<Q", raw[8:16])
-    head = json.loads(raw[16:16 + hl])
+    head = json.loads(bytes(raw[16:16 + hl]))
     base = 16 + hl
     out = {}
     for name, (dt, shape, off) in head["arrays"].items():
@@ -340,12 +341,29 @@ def write_digest(study_dir: Path, index: int, digest: dict, checksum: str, spec_
     atomic_write(digest_path(study_dir, index), encode(digest, checksum, spec_key), fsync=False)
 
 
-def read_digest(study_dir: Path, index: int, checksum: str, spec_key: str, spec: dict | None = None) -> dict[str, np.ndarray] | None:
+def _read(path: Path, buffer: list | None):
+    """The file's bytes; with ``buffer`` (a list holding one bytearray, replaced by a larger one
+    when a file does not fit), read into it and returned as a view: reading 512 digests into one
+    buffer touches no fresh memory per file (on this VM each fresh page costs a fault: about 1 s
+    of system time for the 512-run study's 150 MB)."""
+    if buffer is None:
+        return path.read_bytes()
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        if not buffer or size > len(buffer[0]):
+            buffer[:] = [bytearray(size + size // 4)]
+        n = fh.readinto(memoryview(buffer[0])[:size])
+    return memoryview(buffer[0])[:n]
+
+
+def read_digest(study_dir: Path, index: int, checksum: str, spec_key: str, spec: dict | None = None,
+                buffer: list | None = None) -> dict[str, np.ndarray] | None:
     """Run ``index``'s digest when it was computed from the block with ``checksum`` under the
     spec ``spec_key`` (and, given ``spec``, holds the arrays it prescribes); None otherwise
-    (missing, unreadable, stale, malformed)."""
+    (missing, unreadable, stale, malformed). With ``buffer`` the arrays are views into it, valid
+    until the next read into the same buffer."""
     try:
-        head, arrays = decode(digest_path(study_dir, index).read_bytes())
+        head, arrays = decode(_read(digest_path(study_dir, index), buffer))
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     if not isinstance(head, dict) or head.get("checksum") != checksum or head.get("spec") != spec_key:
@@ -404,6 +422,7 @@ class Digests:
     ``t_buckets`` the times of the samples and of the buckets' mid points."""
 
     def __init__(self, spec: dict, t: np.ndarray, per_run: dict[int, dict], n_runs: int):
+        """``per_run``: digests by run index to start with (:meth:`add` adds more)."""
         self.spec = spec
         names = spec["channels"]
         n = int(np.asarray(t).size)
@@ -427,15 +446,21 @@ class Digests:
         self.repeating = bool(fat.get("repeating", False))
         self.cycles: dict[str, list] = {ch: [None] * n_runs for ch in fat.get("channels", [])}
         for i, d in per_run.items():
-            self.scalars[i] = d["scalars"]
-            self.finite[i] = d["finite"]
-            self.samples[i] = d["samples"]
-            if self.bmin is not None:
-                self.bmin[i], self.bmax[i] = d["bmin"], d["bmax"]
-            if self.windows is not None:
-                self.windows[i] = d["windows"]
-            for ch in self.cycles:
-                self.cycles[ch][i] = d.get(f"cycles/{ch}")
+            self.add(i, d)
+
+    def add(self, i: int, d: dict) -> None:
+        """Run ``i``'s digest, copied in (so the file's buffer can go: a report of 512 runs reads
+        about 150 MB of digests and keeps only what it uses)."""
+        self.scalars[i] = d["scalars"]
+        self.finite[i] = d["finite"]
+        self.samples[i] = d["samples"]
+        if self.bmin is not None:
+            self.bmin[i], self.bmax[i] = d["bmin"], d["bmax"]
+        if self.windows is not None:
+            self.windows[i] = d["windows"]
+        for ch in self.cycles:
+            c = d.get(f"cycles/{ch}")
+            self.cycles[ch][i] = None if c is None else np.array(c)
 
 
 def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing: bool = True) -> Digests:
@@ -454,16 +479,17 @@ def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing
     key = spec_hash(spec)
     status = np.asarray(ds["status"].values)
     sums = run_checksums(study_dir)
-    per_run: dict[int, dict] = {}
+    out = Digests(spec, t, {}, int(ds.sizes["run"]))
     missing = []
+    buffer: list = []
     for i in np.flatnonzero(status == "done"):
         i = int(i)
         ck = sums.get(i)
-        d = read_digest(study_dir, i, ck, key, spec) if ck else None
+        d = read_digest(study_dir, i, ck, key, spec, buffer) if ck else None
         if d is None:
             missing.append(i)
         else:
-            per_run[i] = d
+            out.add(i, d)
     if missing:
         from ..results.store import read_blocks
 
@@ -473,13 +499,13 @@ def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing
             ds["error"].values[i] = f"{why}; `stochveh resume` runs it again"
         for i, block in blocks.items():
             d = compute_digest(block, t, spec)
-            per_run[i] = d
+            out.add(i, d)
             if write_missing:
                 try:
                     write_digest(study_dir, i, d, sums[i], key)
                 except OSError:
                     write_missing = False  # a read-only folder: computed again next time
-    return Digests(spec, t, per_run, int(ds.sizes["run"]))
+    return out
 
 
 def install(ds, dg: Digests) -> None:
