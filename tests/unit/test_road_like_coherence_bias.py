@@ -1,12 +1,14 @@
 """First-order bias of the coherence estimator (:func:`stochveh.terrain.road.like.coherence_ratio_bias`)
 against a Monte Carlo of the estimator itself on complex Gaussian segment spectra, and the
-estimator-target fixed point; the effective segment count of a stationary field."""
+estimator-target fixed point; the effective segment count of a stationary field; the exact mean
+of a single segment's estimate (:func:`stochveh.terrain.road.like.single_segment_coherence_expectation`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from stochveh.terrain.road.like import coherence_ratio_bias, estimator_coherence_target, segment_power_count
+from stochveh.terrain.road.like import (coherence_ratio_bias, estimator_coherence_target, lateral_correlation_matrices,
+                                       segment_power_count, single_segment_coherence_expectation)
 
 
 def _lateral(offsets, length):
@@ -70,3 +72,24 @@ def test_segment_count_of_a_stationary_field_is_the_number_of_segments():
     n_eff = segment_power_count(n, nu, spectrum, nper, du, None, record)
     np.testing.assert_allclose(n_eff, 19.0, rtol=1e-9)
     assert segment_power_count(n, nu, spectrum, nper, du, None, nper + 10) is None  # one segment
+
+
+def test_single_segment_expectation_matches_the_estimator():
+    """One segment (one periodogram): the exact closed form against a Monte Carlo of the estimator,
+    for a smooth correlation, an oscillating one (a block pattern) and a rank-one one (tracks
+    perfectly coherent up to sign: every estimate is the correlation itself)."""
+    rng = np.random.default_rng(3)
+    offsets = np.arange(6) * 0.4
+    spacings = np.arange(1, 6) * 0.4
+    rows = np.array([np.exp(-spacings / 0.7), np.exp(-spacings / 2.0) * np.cos(2.2 * spacings),
+                     np.cos(np.pi * spacings / 0.4)]).T  # (spacings, 3 "frequencies")
+    r = lateral_correlation_matrices(rows, spacings, offsets)
+    exact = single_segment_coherence_expectation(r, spacings, offsets)
+    np.testing.assert_allclose(exact[:, 2], rows[:, 2], atol=1e-9)  # rank one: no bias
+    for f in range(2):
+        lam, vec = np.linalg.eigh(r[f])
+        assert lam[0] > 0
+        mc = _monte_carlo(r[f], offsets, spacings, 1, 100_000, rng)
+        # Monte Carlo sd of the mean about 1.5e-3; the bias itself is up to 0.1
+        np.testing.assert_allclose(mc, exact[:, f], atol=6e-3)
+        assert np.max(np.abs(exact[:, f] - rows[:, f])) > 0.02

@@ -598,6 +598,44 @@ def estimator_coherence_target(rho_meas: np.ndarray, spacings: np.ndarray, offse
     return rho
 
 
+def single_segment_coherence_expectation(r: np.ndarray, spacings: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Exact mean of the coherence estimate of :func:`~.statistics.road_statistics` from a single
+    Welch segment, for complex circular Gaussian segment spectra ``X ~ CN(0, R)`` of the tracks at
+    ``offsets`` (``r``: (n_freq, N, N) real positive semi-definite lateral covariances, e.g.
+    :func:`lateral_correlation_matrices`). Returns (n_spacings, n_freq).
+
+    The estimate is ``rho_hat_b = X^H A_b X / (X^H X / N)`` (A_b: the pair average of spacing b,
+    symmetrised), so ``E rho_hat_b = tr(A_b M)`` with ``M = N E[X X^H / X^H X]``. In the eigenbasis
+    ``R = V diag(lam) V^T`` the coordinates of X are independent with powers ``lam_i w_i``
+    (w_i ~ Exp(1)), the off-diagonal terms vanish by phase symmetry, and with
+    ``1 / s = int_0^inf exp(-t s) dt``:
+    ``M = V diag(mu) V^T``, ``mu_i = N lam_i int_0^inf (1 + t lam_i)^-1 prod_l (1 + t lam_l)^-1 dt``
+    (sum_i mu_i = N). The integral is taken in log t (trapezoid on 801 nodes over 19 decades,
+    the tail below the first node to first order). This is the single-segment counterpart of
+    :func:`coherence_ratio_bias`, whose first-order expansion needs an average over segments:
+    a single periodogram's estimate is no valid correlation, and its mean is not the ratio of
+    the means."""
+    r = np.asarray(r, float)
+    nt = r.shape[-1]
+    lam, vec = np.linalg.eigh(r)
+    lam = np.clip(lam, 0.0, None)
+    lmax = np.maximum(lam.max(axis=1, keepdims=True), 1e-300)
+    s = np.linspace(math.log(1e-7), math.log(1e12), 801)
+    t = np.exp(s)[None, :] / lmax  # (F, T)
+    tl = t[:, None, :] * lam[:, :, None]  # (F, N, T)
+    prod = np.exp(-np.sum(np.log1p(tl), axis=1))  # (F, T)
+    mu = nt * (np.trapezoid(tl / (1.0 + tl) * prod[:, None, :], s, axis=2) + lam * (math.exp(s[0]) / lmax))
+    m = (vec * mu[:, None, :]) @ vec.transpose(0, 2, 1)
+    d = np.abs(offsets[:, None] - offsets[None, :])
+    tol = 1e-9 * max(float(spacings[-1]), 1.0)
+    out = np.zeros((spacings.size, r.shape[0]))
+    for i, b in enumerate(spacings):
+        a = np.triu(np.abs(d - b) <= tol, 1).astype(float)
+        if a.sum() > 0:
+            out[i] = np.einsum("jl,fjl->f", (a + a.T) / (2.0 * a.sum()), m)
+    return out
+
+
 class GridCoherence:
     """Callable ``rho(n, b)`` from a coherence tabulated on a frequency grid for the measured
     spacings: linear in n (held beyond the grid) and in b (rho = 1 at b = 0, held beyond the
@@ -784,4 +822,5 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
 __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "section_envelope_like", "envelope_at", "trend_at",
            "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
            "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics",
-           "segment_power_count", "coherence_ratio_bias", "estimator_coherence_target"]
+           "segment_power_count", "coherence_ratio_bias", "estimator_coherence_target",
+           "single_segment_coherence_expectation"]
