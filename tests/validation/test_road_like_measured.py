@@ -24,7 +24,8 @@ import pytest
 
 from stochveh.terrain.road.files import load_road
 from stochveh.terrain.road.like import (LikeSpec, calibrate_envelope_for_estimator, lateral_correlation_matrices, make_like,
-                                       section_kernel, trend_at, trend_cross_statistics)
+                                       section_kernel, single_segment_coherence_expectation, single_segment_coherence_target,
+                                       trend_at, trend_cross_statistics)
 from stochveh.terrain.road.synthesis import fft_period
 from stochveh.terrain.road.psd import clean_profile
 from stochveh.terrain.road.statistics import export_statistics, load_statistics, road_statistics, segment_psd
@@ -135,10 +136,11 @@ def _known(reason):
 # widest spacings), measured over 200 realisations (docs/roads.md gives the figures).
 @pytest.mark.parametrize("key", [
     "rms_course",
-    pytest.param("belgian_block", marks=_known("the 1.6 cycles/m octave comes out 0.887 for seeds 0-19, not a bias: "
-                                               "over 200 realisations the octaves are 1.029 / 0.998 / 1.008 and a "
-                                               "20-realisation mean scatters by sd 0.062 / 0.033 / 0.057, so an unbiased "
-                                               "family meets 10 % in all three octaves with 20 realisations 8 times in 10")),
+    pytest.param("belgian_block", marks=_known("the 0.4 cycles/m octave comes out 0.883 for seeds 0-19, not a bias: "
+                                               "over 200 realisations the octaves are 1.025 / 1.011 / 1.014 and a "
+                                               "20-realisation mean scatters by sd 0.068 / 0.046 / 0.058, so an unbiased "
+                                               "family meets 10 % in all three octaves with 20 realisations only in "
+                                               "some blocks of 20 (6 of the 10 of seeds 0-199)")),
     "horstwalde",
     # with the trend-residual cross term as a Gaussian component (trend_cross_statistics); before it the 0.2 and
     # 0.4 cycles/m octaves came out 0.64 and 0.85
@@ -157,12 +159,12 @@ def test_skewness_and_kurtosis_within_10_percent(key):
 
 @pytest.mark.parametrize("key", [
     "rms_course",
-    pytest.param("belgian_block", marks=_known("up to 0.41 (3.4 m, 1.6 cycles/m octave; 200-realisation mean: 0.32, "
-                                               "a bias): the patch's single-segment coherence is no valid correlation of "
-                                               "its tracks at 85 % of the Welch frequencies (the synthesis's spectral "
-                                               "matrices: at 99.8 %, 15 % of the trace clipped), the spectrum deconvolved from one periodogram is near zero at "
-                                               "many frequencies so a bin's expected coherence is its neighbours', and at "
-                                               "3-3.4 m a 20-realisation mean scatters by sd 0.07-0.13 > 0.05")),
+    pytest.param("belgian_block", marks=_known("up to 0.133 for seeds 0-19 (3.2 m, 0.8 cycles/m octave; before the "
+                                               "single-segment target 0.41); 200-realisation mean: up to 0.147 (3.4 m, "
+                                               "1.6 cycles/m), 22 of 51 cells off by more than 3 sd: the target's expected "
+                                               "estimates meet the measured octave means within 0.03 for a Gaussian field, "
+                                               "the translation and rank steps of the measured marginal move them; and at "
+                                               "1.4-3.4 m a 20-realisation mean scatters by sd 0.05-0.12 >= 0.05")),
     "horstwalde",
     # the estimator's ratio bias in the target (estimator_coherence_target); before it 0.083 (4.4 m, 0.8 cycles/m)
     "horstwalde_trend"])
@@ -170,14 +172,10 @@ def test_coherence_within_0_05(key):
     _check_coherence(*family(key))
 
 
-@pytest.mark.parametrize("key", [
-    "rms_course",
-    pytest.param("belgian_block", marks=_known("1 m sections 4-16 % high for seeds 0-19 (200-realisation mean 6-9 %, "
-                                               "sd of a 20-mean 4 %): the estimator-calibrated envelope makes the "
-                                               "expected profile flat, every section 1.09 x measured, a common factor "
-                                               "that the measured PSD sets: a stationary field with it keeps 0.58 of its "
-                                               "variance inside 1 m sections, the patch 0.44 (z = -2.5 among realisations)")),
-    "horstwalde_trend"])
+# the Belgian block passes for seeds 0-19 (largest error 9.9 %), but by a small margin: its 1 m sections sit at
+# a common factor of about 1.07 that the measured PSD sets (200-realisation mean 6-9 %, sd of a 20-mean 4 %;
+# docs/roads.md), so a 20-realisation mean meets 10 % in a few blocks of 20 only
+@pytest.mark.parametrize("key", ["rms_course", "belgian_block", "horstwalde_trend"])
 def test_section_rms_within_10_percent(key):
     _check_sections(*family(key))
 
@@ -209,10 +207,33 @@ def test_belgian_block_coherence_limits():
     coefficients: a negative eigenvalue at most frequencies), so a synthesis can only realise a
     projection of it; (ii) at the widest spacings (one or two track pairs) the mean over 20
     realisations itself scatters by more than 0.05 (sd of one realisation's octave estimate /
-    sqrt(20), any family with this estimator's variance)."""
+    sqrt(20), any family with this estimator's variance). (iii) Inside the fitted band one bin's
+    estimate lies outside [-1, 1] (3.4 m, 2.0 cycles/m: -1.64), beyond any correlation. What the family realises instead
+    (:func:`single_segment_coherence_target`): a coherence valid at every frequency whose expected
+    single-segment estimates (:func:`single_segment_coherence_expectation` of the Welch bins'
+    lateral covariances, the window's mixing included) have the measured octave means, for a
+    Gaussian field; the translation and rank steps of the synthesis move them (docs/roads.md)."""
     meas, reals = family("belgian_block")
     lam = np.linalg.eigvalsh(lateral_correlation_matrices(meas.coherence, meas.spacings, meas.offsets))[:, 0]
     assert np.mean(lam < -1e-9) > 0.5
+    inside = (meas.n >= meas.band[0]) & (meas.n <= meas.band[1])
+    assert np.abs(meas.coherence[:, inside]).max() > 1.0
+    record = int(round(meas.length / meas.du)) + 1
+    m = fft_period(record, meas.du, float(meas.n[0]))
+    nu = np.arange(1, m // 2 + 1) / (m * meas.du)
+    _, s_nu, kern = calibrate_envelope_for_estimator(meas, nu, int(round(meas.segment_length / meas.du)), meas.du)
+    rho = single_segment_coherence_target(meas.n, meas.coherence, meas.spacings, meas.offsets, nu, s_nu, kern, meas.band)
+    r = lateral_correlation_matrices(rho, meas.spacings, meas.offsets)
+    assert np.linalg.eigvalsh(r)[:, 0].min() > -1e-9
+    nt = meas.offsets.size
+    octaves = _octave_centres(meas)
+    sel = (meas.n >= octaves[0] / np.sqrt(2)) & (meas.n < octaves[-1] * np.sqrt(2))  # the Welch bins of the octaves
+    c = ((kern[sel] * s_nu[None, :]) @ r.reshape(nu.size, nt * nt)).reshape(-1, nt, nt)  # their lateral covariances
+    dg = np.sqrt(np.einsum("kii->ki", c))
+    expected = np.zeros_like(meas.coherence)
+    expected[:, sel] = single_segment_coherence_expectation(c / (dg[:, :, None] * dg[:, None, :]), meas.spacings,
+                                                            meas.offsets)
+    assert np.abs(_octave_coherence(meas, expected) - _octave_coherence(meas, meas.coherence)).max() < 0.03
     coh = np.array([_octave_coherence(meas, r.coherence) for r in reals])
     sd20 = coh.std(axis=0, ddof=1) / np.sqrt(len(reals))
     assert sd20[-1].max() > 0.05

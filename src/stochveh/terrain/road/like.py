@@ -625,15 +625,87 @@ def single_segment_coherence_expectation(r: np.ndarray, spacings: np.ndarray, of
     tl = t[:, None, :] * lam[:, :, None]  # (F, N, T)
     prod = np.exp(-np.sum(np.log1p(tl), axis=1))  # (F, T)
     mu = nt * (np.trapezoid(tl / (1.0 + tl) * prod[:, None, :], s, axis=2) + lam * (math.exp(s[0]) / lmax))
-    m = (vec * mu[:, None, :]) @ vec.transpose(0, 2, 1)
+    return pair_average((vec * mu[:, None, :]) @ vec.transpose(0, 2, 1), spacings, offsets)
+
+
+def pair_average(values: np.ndarray, spacings: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """The mean of ``values[..., j, l]`` over the track pairs (j, l) of every spacing (the lag
+    average of lateral matrices; inverse of :func:`lateral_correlation_matrices` on Toeplitz
+    ones). Returns (n_spacings, ...)."""
     d = np.abs(offsets[:, None] - offsets[None, :])
     tol = 1e-9 * max(float(spacings[-1]), 1.0)
-    out = np.zeros((spacings.size, r.shape[0]))
+    out = np.zeros((spacings.size,) + values.shape[:-2])
     for i, b in enumerate(spacings):
         a = np.triu(np.abs(d - b) <= tol, 1).astype(float)
         if a.sum() > 0:
-            out[i] = np.einsum("jl,fjl->f", (a + a.T) / (2.0 * a.sum()), m)
+            out[i] = np.einsum("jl,...jl->...", (a + a.T) / (2.0 * a.sum()), values)
     return out
+
+
+def valid_lateral_coherence(rho: np.ndarray, spacings: np.ndarray, offsets: np.ndarray, rounds: int = 8) -> np.ndarray:
+    """A coherence ``rho`` (n_spacings, n_freq) made realisable: at every frequency the lateral
+    correlation matrix of the tracks (:func:`lateral_correlation_matrices`) positive
+    semi-definite. Alternating projections (negative eigenvalues clipped, then the lag average
+    :func:`pair_average`), then the exact repair ``R <- (1 - a) R + a I`` with the least a that
+    makes the smallest eigenvalue zero (unit diagonal and the lateral homogeneity kept)."""
+    rho = np.clip(np.asarray(rho, float), -1.0, 1.0)
+    for _ in range(rounds):
+        lam, vec = np.linalg.eigh(lateral_correlation_matrices(rho, spacings, offsets))
+        if lam[:, 0].min() >= -1e-12:
+            break
+        rho = pair_average((vec * np.clip(lam, 0.0, None)[:, None, :]) @ vec.transpose(0, 2, 1), spacings, offsets)
+    lmin = np.linalg.eigvalsh(lateral_correlation_matrices(rho, spacings, offsets))[:, 0]
+    a = np.where(lmin < 0, -lmin / (1.0 - np.minimum(lmin, 0.0)), 0.0)
+    return rho * (1.0 - a)[None, :]
+
+
+#: Landweber iterations of :func:`single_segment_coherence_target`
+SINGLE_SEGMENT_ITERATIONS = 20
+
+
+def single_segment_coherence_target(n: np.ndarray, measured: np.ndarray, spacings: np.ndarray, offsets: np.ndarray,
+                                    nu: np.ndarray, spectrum: np.ndarray, kernel: np.ndarray, band: tuple[float, float],
+                                    iterations: int = SINGLE_SEGMENT_ITERATIONS) -> np.ndarray:
+    """Coherence on ``nu`` for a record of a single Welch segment: realisable at every frequency
+    (:func:`valid_lateral_coherence`) and such that the *mean of its single-segment estimates*
+    (:func:`single_segment_coherence_expectation` of the Welch bins' lateral covariances
+    ``sum_j K_kj S_j R(nu_j)``, K the ``kernel``, S the ``spectrum``) has the measured octave-band
+    averages (octaves centred on 0.1 * 2^k cycles/m inside the fitted ``band``).
+
+    One periodogram's coherence at a Welch frequency is the lag average of one vector of Fourier
+    coefficients: no valid correlation of the tracks at most frequencies, and far outside the
+    estimates' means a Gaussian field can have (on the 10 m Belgian-block patch, 3.4 m, 2.0
+    cycles/m: -1.64). Neither the per-bin values nor their 1/3-octave averages are attainable
+    (least-squares residual 0.13 rms in both); the octave averages are. Projected SIRT
+    iterations ``rho <- P(rho + C A^T (y - B E rho_hat))`` with A = B W, W the ratio-of-means
+    mixing of the window ``K_kj S_j / sum_j K_kj S_j`` (rows summing to 1), B the octave average,
+    C the inverse column sums of A (frequencies without power are left alone), from the measured coherence interpolated onto ``nu`` (made valid). Returns
+    (n_spacings, nu.size)."""
+    n = np.asarray(n, float)
+    k = np.floor(np.log2(n / 0.1) + 0.5).astype(np.int64)
+    lo, hi = band
+    bands = np.arange(math.ceil(math.log2(lo / 0.1) - 1e-9), math.floor(math.log2(hi / 0.1) + 1e-9) + 1)
+    b_avg = (k[None, :] == bands[:, None]).astype(float)
+    used = b_avg.any(axis=0)  # the Welch bins of those octaves
+    b_avg = b_avg[:, used] / b_avg.sum(axis=1, keepdims=True)
+    ks = kernel[used] * spectrum[None, :]
+    tot = ks.sum(axis=1)
+    a_op = b_avg @ (ks / np.where(tot > 0, tot, 1.0)[:, None])  # rows sum to 1
+    col = a_op.sum(axis=0)
+    live = col > 1e-6 * col.max()  # frequencies that reach those bins (the others are left as they start)
+    a_op = a_op[:, live] / col[None, live]  # SIRT: C A^T R, R = I
+    y = measured[:, used] @ b_avg.T
+    nt = offsets.size
+    rho = valid_lateral_coherence(np.array([np.interp(nu, n, r) for r in measured]), spacings, offsets)
+    fixed = ks[:, ~live] @ lateral_correlation_matrices(rho[:, ~live], spacings, offsets).reshape(-1, nt * nt)
+    for _ in range(iterations):
+        r = lateral_correlation_matrices(rho[:, live], spacings, offsets).reshape(-1, nt * nt)
+        c = (ks[:, live] @ r + fixed).reshape(-1, nt, nt)
+        dg = np.sqrt(np.maximum(np.einsum("kii->ki", c), 1e-300))
+        c /= dg[:, :, None] * dg[:, None, :]
+        err = y - single_segment_coherence_expectation(c, spacings, offsets) @ b_avg.T
+        rho[:, live] = valid_lateral_coherence(rho[:, live] + err @ a_op, spacings, offsets)
+    return rho
 
 
 class GridCoherence:
@@ -772,7 +844,10 @@ def make_like(stats: RoadStatistics, spec: LikeSpec, seed) -> RegularGridRoad:
                                             int(round(stats.length / du)) + 1)
                 if n_eff is not None:  # the mean of the ratio estimates, not the ratio of the means (first order)
                     rho_m = estimator_coherence_target(stats.coherence, stats.spacings, stats.offsets, n_eff)
-                memo["coherence"] = deconvolve_coherence(stats.n, rho_m, nu[1:], s_nu, kern)
+                    memo["coherence"] = deconvolve_coherence(stats.n, rho_m, nu[1:], s_nu, kern)
+                else:  # one periodogram: a valid coherence whose single-segment estimates have the measured octave means
+                    memo["coherence"] = single_segment_coherence_target(stats.n, rho_m, stats.spacings, stats.offsets,
+                                                                        nu[1:], s_nu, kern, stats.band)
             coh = GridCoherence(nu[1:], stats.spacings, memo["coherence"])
     else:
         psd = TargetPsd(table=(stats.n, target), steps=True)
@@ -823,4 +898,5 @@ __all__ = ["EmpiricalMarginal", "TabulatedCoherence", "LikeSpec", "make_like", "
            "mixture_corrected_quantiles", "deconvolve_coherence", "lateral_correlation_matrices", "GridCoherence", "welch_kernel", "deconvolve_welch",
            "section_kernel", "calibrate_envelope_for_estimator", "trend_cross_statistics",
            "segment_power_count", "coherence_ratio_bias", "estimator_coherence_target",
-           "single_segment_coherence_expectation"]
+           "single_segment_coherence_expectation", "pair_average", "valid_lateral_coherence",
+           "single_segment_coherence_target"]
