@@ -36,7 +36,9 @@ Coherence between tracks
     semi-definite by the synthesis. Before the deconvolution, the measured value is moved to the
     ratio-of-means coherence whose ratio estimates have it as their mean (the estimator's
     first-order bias over the synthesised field's effective number of segments,
-    :func:`estimator_coherence_target`; records of more than one Welch segment).
+    :func:`estimator_coherence_target`; records of more than one Welch segment). A record of a
+    single segment instead gets a coherence valid at every frequency whose exact expected
+    single-segment estimates have the measured octave means (:func:`single_segment_coherence_target`).
 
 Sections (non-stationarity)
     ``sections = "measured"``: the stationary field uses the *stationarised* quantile function,
