@@ -661,7 +661,7 @@ def valid_lateral_coherence(rho: np.ndarray, spacings: np.ndarray, offsets: np.n
     return rho * (1.0 - a)[None, :]
 
 
-#: Landweber iterations of :func:`single_segment_coherence_target`
+#: projected SIRT iterations of :func:`single_segment_coherence_target`
 SINGLE_SEGMENT_ITERATIONS = 20
 
 
@@ -681,14 +681,19 @@ def single_segment_coherence_target(n: np.ndarray, measured: np.ndarray, spacing
     (least-squares residual 0.13 rms in both); the octave averages are. Projected SIRT
     iterations ``rho <- P(rho + C A^T (y - B E rho_hat))`` with A = B W, W the ratio-of-means
     mixing of the window ``K_kj S_j / sum_j K_kj S_j`` (rows summing to 1), B the octave average,
-    C the inverse column sums of A (frequencies without power are left alone), from the measured coherence interpolated onto ``nu`` (made valid). Returns
-    (n_spacings, nu.size)."""
+    C the inverse column sums of A (frequencies without power are left alone), from the measured
+    coherence interpolated onto ``nu`` (made valid). Without an octave in ``band``: that start.
+    Returns (n_spacings, nu.size)."""
     n = np.asarray(n, float)
-    k = np.floor(np.log2(n / 0.1) + 0.5).astype(np.int64)
+    k = np.floor(np.log2(n / 0.1) + 0.5).astype(np.int64)  # octaves about the ISO 8608 n0 = 0.1 cycles/m
     lo, hi = band
     bands = np.arange(math.ceil(math.log2(lo / 0.1) - 1e-9), math.floor(math.log2(hi / 0.1) + 1e-9) + 1)
     b_avg = (k[None, :] == bands[:, None]).astype(float)
+    b_avg = b_avg[b_avg.any(axis=1)]
     used = b_avg.any(axis=0)  # the Welch bins of those octaves
+    rho = valid_lateral_coherence(np.array([np.interp(nu, n, r) for r in measured]), spacings, offsets)
+    if not used.any():
+        return rho
     b_avg = b_avg[:, used] / b_avg.sum(axis=1, keepdims=True)
     ks = kernel[used] * spectrum[None, :]
     tot = ks.sum(axis=1)
@@ -698,7 +703,6 @@ def single_segment_coherence_target(n: np.ndarray, measured: np.ndarray, spacing
     a_op = a_op[:, live] / col[None, live]  # SIRT: C A^T R, R = I
     y = measured[:, used] @ b_avg.T
     nt = offsets.size
-    rho = valid_lateral_coherence(np.array([np.interp(nu, n, r) for r in measured]), spacings, offsets)
     fixed = ks[:, ~live] @ lateral_correlation_matrices(rho[:, ~live], spacings, offsets).reshape(-1, nt * nt)
     for _ in range(iterations):
         r = lateral_correlation_matrices(rho[:, live], spacings, offsets).reshape(-1, nt * nt)
