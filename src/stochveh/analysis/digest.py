@@ -103,9 +103,16 @@ def window_samples(t: np.ndarray, edges: np.ndarray) -> list[np.ndarray | slice]
 
     tv = np.asarray(t)
     out: list[np.ndarray | slice] = []
+    ordered = tv.size < 2 or bool(np.all(tv[1:] >= tv[:-1]))
     for w in range(edges.size - 1):
         lo, hi = edges[w], edges[w + 1]
         t1 = hi if w == edges.size - 2 else hi - 1e-12 * max(1.0, abs(hi))
+        if ordered:  # the samples lo <= t <= t1 of a sorted axis: one stretch, found by bisection
+            a, b = int(np.searchsorted(tv, lo, "left")), int(np.searchsorted(tv, t1, "right"))
+            if b <= a:
+                raise SpecError("<analysis>", "time", "a window containing at least one sample", (lo, t1))
+            out.append(slice(a, b))
+            continue
         tm = (tv >= lo) & (tv <= t1)
         if not tm.any():
             raise SpecError("<analysis>", "time", "a window containing at least one sample", (lo, t1))
@@ -184,61 +191,90 @@ def _reduce(x: np.ndarray, axis: int = -1) -> np.ndarray:
 _KERNEL = None
 
 
-def _segments_kernel(x, lo, hi, edges, stats, bmin, bmax):  # pragma: no cover - compiled
-    """For each row of ``x`` and each segment [lo[s], hi[s]): the :data:`METRICS` into
-    ``stats[row, s]`` (peak, max, min, mean, rms, std (population, two passes), range, last;
-    NaN for a row with a non-finite value), and each bucket [edges[b], edges[b + 1])'s min and
-    max into ``bmin``/``bmax`` (when ``edges`` has more than one entry)."""
+def _segments_kernel(x, part, edges, stats, bmin, bmax):  # pragma: no cover - compiled
+    """Two passes over each row of ``x`` for the whole row and each segment of the partition
+    ``part`` (segment s is [part[s], part[s + 1]); they cover the row): the :data:`METRICS` into
+    ``stats[row, 0]`` (whole row) and ``stats[row, 1 + s]`` (peak, max, min, mean, rms, std
+    (population: the mean first, then the squared deviations), range, last; NaN for a row with
+    a non-finite value), and each bucket [edges[b], edges[b + 1])'s min and max into
+    ``bmin``/``bmax`` (when ``edges`` has more than one entry) in the first pass."""
     c, n = x.shape
+    ns = part.size - 1
+    nb = edges.size - 1
+    mean_s = np.empty(ns)
     for k in range(c):
         finite = True
-        for i in range(n):
-            if not (x[k, i] - x[k, i] == 0.0):
-                finite = False
-                break
-        for s in range(lo.size):
-            a, b = lo[s], hi[s]
-            if not finite:
-                for j in range(8):
-                    stats[k, s, j] = np.nan
-                continue
+        q = 0  # current bucket
+        bl = x[k, 0]
+        bh = x[k, 0]
+        tot = 0.0
+        totq = 0.0
+        for s in range(ns):
+            a, b = part[s], part[s + 1]
             mn = x[k, a]
             mx = x[k, a]
             sm = 0.0
             sq = 0.0
             for i in range(a, b):
                 v = x[k, i]
+                if not (v - v == 0.0):
+                    finite = False
                 if v < mn:
                     mn = v
                 if v > mx:
                     mx = v
                 sm += v
                 sq += v * v
+                if nb > 0:
+                    if i == edges[q + 1]:
+                        bmin[k, q] = bl
+                        bmax[k, q] = bh
+                        q += 1
+                        bl = v
+                        bh = v
+                    if v < bl or v != v:
+                        bl = v
+                    if v > bh or v != v:
+                        bh = v
             m = b - a
-            mean = sm / m
-            dv = 0.0
-            for i in range(a, b):
-                d = x[k, i] - mean
-                dv += d * d
-            stats[k, s, 0] = max(abs(mn), abs(mx))
-            stats[k, s, 1] = mx
-            stats[k, s, 2] = mn
-            stats[k, s, 3] = mean
-            stats[k, s, 4] = np.sqrt(sq / m)
-            stats[k, s, 5] = np.sqrt(dv / m)
-            stats[k, s, 6] = mx - mn
-            stats[k, s, 7] = x[k, b - 1]
-        for q in range(edges.size - 1):
-            mn = x[k, edges[q]]
-            mx = mn
-            for i in range(edges[q], edges[q + 1]):
-                v = x[k, i]
-                if v < mn or v != v:
-                    mn = v
-                if v > mx or v != v:
-                    mx = v
-            bmin[k, q] = mn
-            bmax[k, q] = mx
+            mean_s[s] = sm / m
+            stats[k, 1 + s, 1] = mx
+            stats[k, 1 + s, 2] = mn
+            stats[k, 1 + s, 3] = sm / m
+            stats[k, 1 + s, 4] = np.sqrt(sq / m)
+            stats[k, 1 + s, 7] = x[k, b - 1]
+            tot += sm
+            totq += sq
+        if nb > 0:
+            bmin[k, nb - 1] = bl
+            bmax[k, nb - 1] = bh
+        mn = stats[k, 1, 2]
+        mx = stats[k, 1, 1]
+        for s in range(1, ns):
+            mn = min(mn, stats[k, 1 + s, 2])
+            mx = max(mx, stats[k, 1 + s, 1])
+        mean = tot / n
+        dv = 0.0
+        for s in range(ns):
+            dvs = 0.0
+            for i in range(part[s], part[s + 1]):
+                d = x[k, i] - mean_s[s]
+                dvs += d * d
+                e = x[k, i] - mean
+                dv += e * e
+            stats[k, 1 + s, 5] = np.sqrt(dvs / (part[s + 1] - part[s]))
+        stats[k, 0, 1] = mx
+        stats[k, 0, 2] = mn
+        stats[k, 0, 3] = mean
+        stats[k, 0, 4] = np.sqrt(totq / n)
+        stats[k, 0, 5] = np.sqrt(dv / n)
+        stats[k, 0, 7] = x[k, n - 1]
+        for s in range(ns + 1):
+            stats[k, s, 0] = max(abs(stats[k, s, 1]), abs(stats[k, s, 2]))
+            stats[k, s, 6] = stats[k, s, 1] - stats[k, s, 2]
+            if not finite:
+                for j in range(8):
+                    stats[k, s, j] = np.nan
 
 
 def _kernel():
@@ -264,14 +300,17 @@ def compute_digest(block: np.ndarray, t: np.ndarray, spec: dict) -> dict[str, np
     c, n = x.shape
     edges = bucket_edges(n, spec["buckets"])
     wins = window_samples(t, np.asarray(spec["windows"], dtype=float)) if spec.get("windows") else []
-    if n > 2 * spec["buckets"] and all(isinstance(w, slice) for w in wins):  # long histories: compiled
-        lo = np.asarray([0] + [w.start for w in wins], dtype=np.int64)
-        hi = np.asarray([n] + [w.stop for w in wins], dtype=np.int64)
+    part = [0, n] if not wins else [w.start for w in wins] + [wins[-1].stop] if all(isinstance(w, slice) for w in wins) else None
+    if part is not None and wins and (part[0] != 0 or part[-1] != n
+                                      or any(w.stop != v.start for w, v in zip(wins[:-1], wins[1:]))):
+        part = None  # windows that do not partition the record
+    if n > 2 * spec["buckets"] and part is not None:  # long histories: compiled
         e = np.zeros(1, dtype=np.int64) if edges is None else edges.astype(np.int64)
-        stats = np.empty((c, lo.size, len(METRICS)))
+        ns = len(part) - 1
+        stats = np.empty((c, ns + 1, len(METRICS)))
         nb = max(e.size - 1, 0)
         bmin, bmax = np.empty((c, nb)), np.empty((c, nb))
-        _kernel()(x, lo, hi, e, stats, bmin, bmax)
+        _kernel()(x, np.asarray(part, dtype=np.int64), e, stats, bmin, bmax)
         out: dict[str, np.ndarray] = {"finite": np.isfinite(x).all(axis=1), "scalars": stats[:, 0].copy()}
         if edges is not None:
             out["bmin"], out["bmax"] = bmin, bmax
