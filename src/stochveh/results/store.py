@@ -342,6 +342,9 @@ def run_table(study_dir: Path, n_runs: int) -> tuple[list[dict], str]:
                                              f"(`stochveh repair {study_dir}` writes it back)")
 
 
+_RESUME_HINT = "; `stochveh resume` runs it again"
+
+
 def verify_rows(study_dir: Path, rows: list[dict], keep: bool = False) -> dict[int, np.ndarray]:
     """Check the chunk of every done row (run by run); a bad one turns its row ``damaged`` with the
     reason in ``error``. Returns the verified blocks by run index when ``keep``."""
@@ -353,7 +356,7 @@ def verify_rows(study_dir: Path, rows: list[dict], keep: bool = False) -> dict[i
         block, why = check_block(arr, row["idx"], row["checksum"])
         if block is None:
             row["status"] = "damaged"
-            row["error"] = f"{why}; `stochveh resume` runs it again"
+            row["error"] = f"{why}{_RESUME_HINT}"
         elif keep:
             blocks[row["idx"]] = block
     return blocks
@@ -388,6 +391,7 @@ def check_done_chunks(study_dir: Path, arr, rows: list[dict], full: bool = False
         if stamp is not None and stamps.get(str(i)) == stamp:
             continue
         fresh.pop(str(i), None)
+        arr = arr if arr is not None else open_data(store)  # ``arr=None``: opened when a chunk must be read
         if check_block(arr, i, ck)[0] is None:
             bad.append(i)
         elif stamp is not None and _chunk_stat(store, i) == st:  # unchanged while it was read
@@ -497,27 +501,13 @@ class _LazyBulk:
         self.shape = (n_runs, n_channels, n_time)
         self._bulk = None
         self.loads = 0
-        store = self.study_dir / "results.zarr"
-        stamps = _read_stamps(self.study_dir / "cache" / VERIFIED_STAMPS)
-        fresh = dict(stamps)
-        arr = None
-        for row in rows:
-            if row["status"] != "done" or row["idx"] >= n_runs:
-                continue
-            i, ck = int(row["idx"]), row["checksum"]
-            st = _chunk_stat(store, i)
-            if ck and st is not None and stamps.get(str(i)) == [ck, *st]:
-                continue
-            arr = arr if arr is not None else open_data(store)
-            block, why = check_block(arr, i, ck)
-            if block is None:
-                row["status"] = "damaged"
-                row["error"] = f"{why}; `stochveh resume` runs it again"
-                fresh.pop(str(i), None)
-            elif st is not None and _chunk_stat(store, i) == st:
-                fresh[str(i)] = [ck, *st]
-        if fresh != stamps:
-            _write_stamps(self.study_dir / "cache" / VERIFIED_STAMPS, fresh)
+        bad = set(check_done_chunks(self.study_dir, None, [r for r in rows if r["idx"] < n_runs]))
+        if bad:
+            _, failed = read_blocks(self.study_dir, {r["idx"]: r["checksum"] for r in rows if r["idx"] in bad})
+            for row in rows:
+                if row["idx"] in bad:
+                    row["status"] = "damaged"
+                    row["error"] = failed.get(row["idx"], "its results chunk fails its checksum") + _RESUME_HINT
 
     def get(self) -> np.ndarray:
         if self._bulk is None:
@@ -600,16 +590,12 @@ def run_checksums(study_dir: Path | str) -> dict[int, str]:
 
 
 def read_blocks(study_dir: Path | str, checksums: dict[int, str | None]) -> tuple[dict[int, np.ndarray], dict[int, str]]:
-    """The verified (channel, time) blocks of the given runs, and the reasons of those that fail."""
-    arr = open_data(Path(study_dir) / "results.zarr")
-    good, bad = {}, {}
-    for i, ck in checksums.items():
-        block, why = check_block(arr, int(i), ck)
-        if block is None:
-            bad[int(i)] = why
-        else:
-            good[int(i)] = block
-    return good, bad
+    """(verified (channel, time) blocks, reasons of the runs whose chunk fails) of the given runs
+    and their recorded checksums (:func:`verify_rows`)."""
+    rows = [{"idx": int(i), "status": "done", "checksum": ck, "error": ""} for i, ck in checksums.items()]
+    blocks = verify_rows(study_dir, rows, keep=True)
+    tail = _RESUME_HINT
+    return blocks, {r["idx"]: r["error"].removesuffix(tail) for r in rows if r["status"] == "damaged"}
 
 
 def verify_run(path: Path, index: int, checksum: str | None) -> bool:
