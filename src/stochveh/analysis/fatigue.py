@@ -310,7 +310,7 @@ def fatigue_ensemble(
         stress = [apply_transfer(block[i], transfer) for i in range(sel.n_used)]
         lo = min(float(s.min()) for s in stress)
         hi = max(float(s.max()) for s in stress)
-        cycles = [rainflow_cycles(s, repeating=repeating) for s in stress]
+        cycles = (rainflow_cycles(s, repeating=repeating) for s in stress)
     span = hi - lo if hi > lo else 1.0
     r_edges = np.linspace(0.0, span * (1 + 1e-9), range_bins + 1)
     m_edges = np.linspace(lo - 1e-9 * span, hi + 1e-9 * span, mean_bins + 1)
@@ -318,17 +318,15 @@ def fatigue_ensemble(
     dels = np.zeros(sel.n_used)
     ncyc = np.zeros(sel.n_used)
     rmax = np.zeros(sel.n_used)
-    parts = []
-    for i, cyc in enumerate(cycles):
+    per_run = np.zeros((sel.n_used, range_bins, mean_bins))
+    for i, cyc in enumerate(cycles):  # one run's cycles at a time (a 512-run study has millions)
         damage[i] = miner_damage(cyc, sn)
         dels[i] = damage_equivalent_load(cyc, sn.m, n_eq)
         ncyc[i] = cyc.total
         rmax[i] = float(cyc.range.max()) if len(cyc) else 0.0
-        parts.append((np.full(len(cyc), float(i)), cyc.range, cyc.mean, cyc.count))
-    # every run's range-mean matrix in one histogram over (run, range, mean): the same bins as
-    # range_mean_matrix per run, and counts are multiples of 1/2, so every sum is exact
-    which, rr, mm, cc = (np.concatenate([p[k] for p in parts]) for k in range(4))
-    per_run = _binned(which.astype(np.intp), sel.n_used, rr, r_edges, mm, m_edges, cc)
+        # the run's range-mean matrix: the bins of range_mean_matrix; counts are multiples of 1/2,
+        # so every sum is exact
+        per_run[i] = _binned(np.zeros(len(cyc), dtype=np.intp), 1, cyc.range, r_edges, cyc.mean, m_edges, cyc.count)[0]
     matrix = per_run.sum(axis=0)
     counts = per_run.sum(axis=2)
     units = ds[channel].attrs.get("units", "")
@@ -369,7 +367,7 @@ def fatigue_ensemble(
 
 
 def _counted_cycles(ds: xr.Dataset, channel: str, rows: np.ndarray, transfer: Transfer, repeating: bool):
-    """(stress cycles of each run of ``rows``, lowest stress, highest stress) for a constant
+    """(stress cycles of each run of ``rows``, one run at a time, lowest stress, highest stress) for a constant
     load-to-stress factor f, or None for a callable transfer. Rainflow is scale-free: the cycles
     of f x are those of x with ranges times |f| and means times f, and the extremes of f x are
     f times those of x (both exact in floating point), so the channel is counted once, in its
@@ -390,10 +388,9 @@ def _counted_cycles(ds: xr.Dataset, channel: str, rows: np.ndarray, transfer: Tr
                 block = np.asarray(np.asarray(ds[channel].transpose("run", "time").values)[rows], dtype=float)
             return block
 
-        raw_rows = [rainflow_cycles(values()[i], repeating=repeating) for i in range(rows.size)]
-        cycles = [c.scaled(f) for c in raw_rows]
+        cycles = (rainflow_cycles(values()[i], repeating=repeating).scaled(f) for i in range(rows.size))
     else:
-        cycles = [Cycles(c[0] * abs(f), c[1] * f, c[2], _NO_INDEX, _NO_INDEX) for c in (raw[r] for r in rows)]
+        cycles = (Cycles(c[0] * abs(f), c[1] * f, c[2], _NO_INDEX, _NO_INDEX) for c in (raw[r] for r in rows))
     x_lo, x_hi = (memoised(ds, ("metric", channel, m), channel,
                            lambda m=m: reduce_all(np.asarray(ds[channel].transpose("run", "time").values, dtype=float), m))[rows]
                   for m in ("min", "max"))
