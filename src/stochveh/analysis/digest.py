@@ -170,6 +170,23 @@ def digest_spec(manifest: dict, channel_names: list[str], t: np.ndarray, default
     return spec
 
 
+def template_analysis_channels(manifest: dict, tpl=None):
+    """The template's default analysis channels: what study.json records (``template_hooks``),
+    else what the template says (``tpl``, or the study's template looked up; None when it cannot
+    be loaded here). The run workers' digests and the report pick channels with it."""
+    hooks = manifest.get("template_hooks")
+    if isinstance(hooks, dict):
+        return hooks.get("analysis_channels")
+    if tpl is None:
+        try:  # an older study.json
+            from ..vehicles.base import get_template
+
+            tpl = get_template(manifest["template"])
+        except Exception:  # noqa: BLE001 - a template that cannot be loaded here has no defaults
+            return None
+    return getattr(tpl, "analysis_channels", lambda _p: None)(None)
+
+
 def spec_hash(spec: dict) -> str:
     return hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()[:32]
 
@@ -457,20 +474,17 @@ class Digests:
 
     ``scalars`` (run, channel, metric), ``finite`` (run, channel), ``bmin``/``bmax`` (run,
     channel, bucket) or None, ``samples`` (run, channel, sample), ``windows`` (run, channel,
-    window, metric) or None, ``cycles[channel][run]`` (3, k) arrays or None; ``t_samples``,
-    ``t_buckets`` the times of the samples and of the buckets' mid points."""
+    window, metric) or None, ``cycles[channel][run]`` (3, k) arrays or None; each run's
+    digest is copied in by :meth:`add`."""
 
-    def __init__(self, spec: dict, t: np.ndarray, per_run: dict[int, dict], n_runs: int):
-        """``per_run``: digests by run index to start with (:meth:`add` adds more)."""
+    def __init__(self, spec: dict, t: np.ndarray, n_runs: int):
         self.spec = spec
         names = spec["channels"]
         n = int(np.asarray(t).size)
         self.channels = list(names)
         c = len(names)
         si = sample_index(n, spec["buckets"])
-        self.t_samples = np.asarray(t)[si]
         edges = bucket_edges(n, spec["buckets"])
-        self.t_buckets = None if edges is None else 0.5 * (np.asarray(t)[edges[:-1]] + np.asarray(t)[np.minimum(edges[1:], n) - 1])
         self.scalars = np.full((n_runs, c, len(METRICS)), np.nan)
         self.finite = np.zeros((n_runs, c), dtype=bool)
         self.samples = np.full((n_runs, c, si.size), np.nan)
@@ -484,8 +498,6 @@ class Digests:
         fat = spec.get("fatigue") or {}
         self.repeating = bool(fat.get("repeating", False))
         self.cycles: dict[str, list] = {ch: [None] * n_runs for ch in fat.get("channels", [])}
-        for i, d in per_run.items():
-            self.add(i, d)
 
     def add(self, i: int, d: dict) -> None:
         """Run ``i``'s digest, copied in (so the file's buffer can go: a report of 512 runs reads
@@ -518,7 +530,7 @@ def load_digests(study_dir: Path | str, ds, default_channels=None, write_missing
     key = spec_hash(spec)
     status = np.asarray(ds["status"].values)
     sums = run_checksums(study_dir)
-    out = Digests(spec, t, {}, int(ds.sizes["run"]))
+    out = Digests(spec, t, int(ds.sizes["run"]))
     missing = []
     buffer: list = []
     for i in np.flatnonzero(status == "done"):

@@ -110,7 +110,7 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     ds = open_study(study_dir, lazy=True)  # histories read only if something needs them (PNG figures)
     figs = rep / "figures"
     figs.mkdir(parents=True, exist_ok=True)
-    from ..analysis.digest import install, load_digests
+    from ..analysis.digest import install, load_digests, template_analysis_channels
     from ..analysis.reliability import cached_analysis
 
     writer = FigureWriter(figs, rep, jobs=jobs, mode=mode)
@@ -119,7 +119,7 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     writer.share(ds)
     try:
         with cached_analysis(ds):  # the report only reads ds: per-run scalars etc. computed once
-            install(ds, load_digests(study_dir, ds, _default_channels(manifest)))  # what the runs' digests hold
+            install(ds, load_digests(study_dir, ds, template_analysis_channels(manifest)))  # what the runs' digests hold
             page = _page(study_dir, manifest, ds, channels, figs, writer)
             writer.close()
     finally:
@@ -139,19 +139,6 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     atomic_write(out, page)
     atomic_write(rep / _KEY_FILE, key + "\n")
     return out
-
-
-def _default_channels(manifest: dict):
-    """The template's default analysis channels, as study.json records them (None: unknown here)."""
-    hooks = manifest.get("template_hooks")
-    if isinstance(hooks, dict):
-        return hooks.get("analysis_channels")
-    try:  # an older study.json: ask the template, as the report's analysis does
-        from ..vehicles.base import get_template
-
-        return getattr(get_template(manifest["template"]), "analysis_channels", lambda _p: None)(None)
-    except Exception:  # noqa: BLE001 - a template that cannot be loaded here has no defaults
-        return None
 
 
 def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> str:

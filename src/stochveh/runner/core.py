@@ -500,12 +500,10 @@ def _digest(study_dir: Path, index: int, block: np.ndarray, checksum: str, manif
     """The run's digest for the report (:mod:`stochveh.analysis.digest`), after the run is done:
     a cache, so any problem only leaves it to the report to compute."""
     try:
-        from ..analysis.digest import run_digest
+        from ..analysis.digest import run_digest, template_analysis_channels
         from ..results.store import time_axis
 
-        hooks = manifest.get("template_hooks")
-        default = hooks.get("analysis_channels") if isinstance(hooks, dict) else getattr(tpl, "analysis_channels", lambda _p: None)(None)
-        run_digest(study_dir, index, block, checksum, manifest, time_axis(study_dir), default)
+        run_digest(study_dir, index, block, checksum, manifest, time_axis(study_dir), template_analysis_channels(manifest, tpl))
     except Exception:  # noqa: BLE001 - never a failure of the run
         pass
 
