@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 STUDY  ?= examples/quarter_car_rough_road.toml
 OUT    ?= studies
 
-.PHONY: run test install bench clean
+.PHONY: run test install bytecode bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -19,13 +19,18 @@ $(STAMP): pyproject.toml | $(PY)
 
 install: $(STAMP)
 
-run: $(STAMP)
+# The package's bytecode, written even where PYTHONDONTWRITEBYTECODE is set (an editable install
+# is not compiled by pip): without it every command compiles its modules again (about 0.1 s).
+bytecode: $(STAMP)
+	$(PY) -m compileall -q src > /dev/null
+
+run: bytecode
 	$(VENV)/bin/stochveh run $(STUDY)
 
-test: $(STAMP)
+test: bytecode
 	$(PY) -m pytest -q -p no:cacheprovider
 
-bench: $(STAMP)
+bench: bytecode
 	for b in benchmarks/*.py; do $(PY) $$b || exit 1; done
 
 clean:

@@ -217,14 +217,30 @@ def test_salib_design_exchange_both_ways(tmp_path):
 
 
 def test_report_in_two_processes_equals_report_in_one(study):
-    """With interactive figures, fatigue and reliability are computed in a forked process: the
-    page (up to the figure element numbers and the time stamp) and every figure file are the
-    same as when everything runs in one process."""
+    """With interactive figures, fatigue and reliability (and, once scipy.special is imported,
+    every second channel figure) are computed in a forked process: the page (up to the figure
+    element numbers and the time stamp) and every figure file are the same as when everything
+    runs in one process."""
     from report_helpers import snapshot
 
     _, out, _ = study
     one, two = snapshot(out, 1, "interactive"), snapshot(out, 2, "interactive")
     assert one[0] == two[0] and one[1] == two[1] and len(one[1]) >= 1
+
+
+def test_preload_imports_what_the_report_needs(study):
+    """`stochveh run` imports the report's libraries while its workers run (report.html.preload):
+    once the preload thread is done, writing the report imports nothing heavy of its own."""
+    import subprocess
+    import sys
+
+    _, out, _ = study
+    code = ("import sys; from stochveh.report.html import preload, write_report; preload().join(); "
+            "before = set(sys.modules); write_report(sys.argv[1], force=True); "
+            "print(sorted(m for m in set(sys.modules) - before if m.split('.')[0] in "
+            "('xarray', 'pandas', 'scipy', 'zarr', 'numcodecs') or m.startswith('stochveh.analysis')))")
+    res = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, check=True)
+    assert res.stdout.strip() == "[]", res.stdout
 
 
 def test_report_reads_the_template_hooks_from_study_json(study):

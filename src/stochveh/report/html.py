@@ -32,6 +32,41 @@ def _fmt(v) -> str:
     return str(v)
 
 
+def preload(figures: str = "interactive"):
+    """Import what :func:`write_report` needs (xarray and pandas, the analysis sections, scipy's
+    quantile functions; matplotlib for PNG figures) in a daemon thread, and return the thread.
+
+    ``stochveh run`` calls it when a report will follow the runs: the imports (about 0.35 s of
+    CPU) are done while the parent process waits for its run workers, instead of on the report's
+    critical path. Run workers are separate processes (spawned, or forked from the fork server,
+    never from this process), so a thread here cannot hold an import lock in a worker. An import
+    that fails here is left to fail where the report imports the module (with its message)."""
+    import threading
+
+    def work() -> None:
+        import importlib
+
+        names = ["stochveh.results.store", "stochveh.results.chunkio", "numcodecs.blosc", "numcodecs.zstd",
+                 "stochveh.analysis.sections", "stochveh.analysis.digest", "stochveh.report.plots", "stochveh.figspec",
+                 "scipy.special"]
+        if figures != "interactive":
+            names.append("matplotlib.figure")
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except Exception:  # noqa: BLE001 - reported by the report's own import
+                return
+
+    global _PRELOAD
+    t = threading.Thread(target=work, name="stochveh-report-preload", daemon=True)
+    t.start()
+    _PRELOAD = t
+    return t
+
+
+_PRELOAD = None  # the preload thread; write_report waits for it (it forks: no import may be half done)
+
+
 def figure_mode(manifest: dict, figures: str | None = None) -> str:
     """The report's figure mode: ``figures`` when given, else the study's ``[outputs] figures``,
     else ``"interactive"``."""
@@ -103,6 +138,8 @@ def write_report(study_dir: Path | str, channels: list[str] | None = None, *, fo
     key = report_key(study_dir, channels, mode)
     if not force and out.exists() and (rep / _KEY_FILE).exists() and (rep / _KEY_FILE).read_text().strip() == key:
         return out
+    if _PRELOAD is not None:
+        _PRELOAD.join()
     from ..analysis.sections import FigureWriter
     from ..results.store import open_study
 
@@ -209,7 +246,10 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         except Exception:  # noqa: BLE001 - a template that cannot be loaded here only loses its own section
             tpl = None
         default_channels = getattr(tpl, "analysis_channels", lambda _p: None)(None) if tpl is not None else None
-    analysis = _Analysis.start(ds, manifest, default_channels, figs, writer) if counts["done"] else None
+    pct, max_runs = outputs.get("percentiles", [5, 95]), outputs.get("max_plot_runs", 200)
+    plotted = [ch for ch in names if ch in ds and outputs.get("plots", True) and valid_runs(ds, ch).size]
+    analysis = _Analysis.start(ds, manifest, default_channels, figs, writer, plotted, pct, max_runs) if counts["done"] else None
+    theirs_specs = analysis.spec_channels if analysis is not None else ()
     # channels ---------------------------------------------------------------------------------
     parts.append("<h2>Channels</h2>")
     groups = run_groups(ds)
@@ -222,9 +262,11 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
         parts.append(f"<h3>{html.escape(ch)} [{html.escape(unit)}]</h3><p>{html.escape(ds[ch].attrs.get('description', ''))}"
                      f" — {idx.size} runs with finite values.</p>")
         if idx.size and outputs.get("plots", True):
-            pct, max_runs = outputs.get("percentiles", [5, 95]), outputs.get("max_plot_runs", 200)
             if writer.mode in ("interactive", "both"):
-                parts.append(writer.add_spec(channel_spec(ds, ch, pct, max_runs), f"{safe_file_name(ch)}_runs"))
+                if ch in theirs_specs:  # drawn by the forked process: its HTML is put here when it is back
+                    parts.append(_SpecSlot(ch))
+                else:
+                    parts.append(writer.add_spec(channel_spec(ds, ch, pct, max_runs), f"{safe_file_name(ch)}_runs"))
             if writer.mode in ("png", "both"):
                 for p in plot_channel(ds, ch, figs, pct, max_runs, writer=writer):
                     parts.append(f'<img src="figures/{html.escape(p.name, quote=True)}" alt="{html.escape(p.stem, quote=True)}">')
@@ -264,6 +306,10 @@ def _page(study_dir: Path, manifest: dict, ds, channels, figs: Path, writer) -> 
                          f"{html.escape(str(exc))}</p><pre>{html.escape(traceback.format_exc(limit=3))}</pre>")
         finally:
             analysis.close()
+        got = analysis.spec_html  # the channel figures the fork drew; any it did not are drawn here
+        parts = [(got.get(p.channel) or writer.add_spec(channel_spec(ds, p.channel, pct, max_runs),
+                                                       f"{safe_file_name(p.channel)}_runs"))
+                 if isinstance(p, _SpecSlot) else p for p in parts]
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(manifest['name'])} — stochveh report</title>
 <style>body{{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}}
 table{{border-collapse:collapse;margin:0.5em 0 1.5em;font-size:0.85em}}td,th{{border:1px solid #ccc;padding:2px 6px;text-align:right}}
@@ -278,6 +324,13 @@ div.tbl{{overflow-x:auto}}</style></head><body>
 _FORKED: dict = {}
 
 
+class _SpecSlot:
+    """The place of a channel figure that the forked analysis process draws."""
+
+    def __init__(self, channel: str):
+        self.channel = channel
+
+
 class _Analysis:
     """The report's analysis sections (:func:`stochveh.analysis.sections.report_sections`). With
     interactive figures and more than one core, fatigue and reliability are computed in a forked
@@ -285,14 +338,25 @@ class _Analysis:
     channel figures, sensitivity and the comparison; each side writes its own figure files. With
     PNG figures the figure workers already use the cores, so everything runs here."""
 
-    def __init__(self, ds, cfg, writer, split):
+    def __init__(self, ds, cfg, writer, split, plotted=(), pct=(5, 95), max_runs=200):
+        import sys
+
         from ..analysis.sections import SECTIONS
 
         self.ds, self.cfg, self.writer = ds, cfg, writer
         self.keys = SECTIONS
         self.pool = self.future = None
         self.here = SECTIONS
+        self.spec_channels: tuple = ()
+        self.spec_html: dict = {}
         if split:
+            # Fatigue, reliability and the comparison take about as long as the sensitivity section
+            # once scipy.special is imported (by the preload of `stochveh run`); then the fork also
+            # draws every second channel figure, so that both processes finish together. When the
+            # fork must import scipy.special first (a separate `stochveh report`), that import is
+            # its share of the channel figures.
+            warm = "scipy.special" in sys.modules
+            spec_channels = tuple(plotted[1::2]) if warm and writer.mode == "interactive" else ()
             try:
                 import multiprocessing as mp
                 from concurrent.futures import ProcessPoolExecutor
@@ -303,15 +367,17 @@ class _Analysis:
                 _FORKED["digests"] = memo_get(ds, ("digests",))
                 self.pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("fork"))
                 self.future = self.pool.submit(_forked_sections, cfg, str(writer.out_dir), str(writer.html_dir),
-                                               writer.mode, ("fatigue", "reliability", "compare"))
+                                               writer.mode, ("fatigue", "reliability", "compare"),
+                                               spec_channels, tuple(pct), max_runs)
                 self.here = ("sensitivity",)  # the comparison's damage ratios reuse the fork's fatigue pass
+                self.spec_channels = spec_channels
             except (OSError, ValueError, ImportError):
                 self.pool = self.future = None
             finally:
                 _FORKED.clear()
 
     @classmethod
-    def start(cls, ds, manifest, default_channels, figs, writer):
+    def start(cls, ds, manifest, default_channels, figs, writer, plotted=(), pct=(5, 95), max_runs=200):
         try:
             from ..analysis.sections import report_sections  # noqa: F401
         except ModuleNotFoundError:
@@ -323,7 +389,7 @@ class _Analysis:
                 cfg["channels"] = picked
         cfg["html_dir"] = str(figs.parent)
         split = writer.mode == "interactive" and writer.jobs > 1
-        return cls(ds, cfg, writer, split)
+        return cls(ds, cfg, writer, split, plotted, pct, max_runs)
 
     def mine(self) -> list[dict]:
         from ..analysis.sections import report_sections
@@ -333,9 +399,10 @@ class _Analysis:
     def theirs(self) -> list[dict]:
         if self.future is None:
             return []
-        secs, written, specs = self.future.result()
+        secs, written, specs, spec_html = self.future.result()
         self.writer.written.extend(Path(p) for p in written)
         self.writer.specs.extend(specs)
+        self.spec_html = spec_html
         return secs
 
     def close(self) -> None:
@@ -344,19 +411,23 @@ class _Analysis:
             self.pool = None
 
 
-def _forked_sections(cfg, out_dir, html_dir, mode, only):
+def _forked_sections(cfg, out_dir, html_dir, mode, only, spec_channels=(), pct=(5, 95), max_runs=200):
+    from ..analysis.digest import install
     from ..analysis.reliability import cached_analysis
     from ..analysis.sections import FigureWriter, report_sections
-
-    from ..analysis.digest import install
+    from ..results.store import safe_file_name
+    from .plots import channel_spec
 
     ds, dg = _FORKED["ds"], _FORKED.get("digests")
     writer = FigureWriter(Path(out_dir), Path(html_dir), jobs=1, mode=mode)
+    spec_html = {}
     try:
         with cached_analysis(ds):
             if dg is not None:
                 install(ds, dg)
+            for ch in spec_channels:
+                spec_html[ch] = writer.add_spec(channel_spec(ds, ch, pct, max_runs), f"{safe_file_name(ch)}_runs")
             secs = report_sections(ds, writer, cfg, only=only)
     finally:
         writer.close()
-    return secs, [str(p) for p in writer.written], list(writer.specs)
+    return secs, [str(p) for p in writer.written], list(writer.specs), spec_html

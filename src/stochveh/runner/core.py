@@ -857,6 +857,10 @@ def run_study(study: Path | str, out: Path | str | None = None, overrides=None, 
         with noop.capture_inputs() as prepared:
             sr = prepare_study(spec, out_dir, force=force, _locked=True)
         inputs = noop.input_stats(opened + prepared, out_dir)
+        if report and spec.raw.outputs.report:  # the report's imports, while the workers run
+            from ..report.html import preload
+
+            preload(spec.raw.outputs.figures or "interactive")
         summary = execute(sr, jobs=jobs, executor=executor, progress=progress, timeout=timeout, retries=retries,
                           console=console, verify=verify, **executor_options)
         summary.extra["notes"] = sr.notes
