@@ -135,39 +135,11 @@ values = [0, 1, 2, 3]
 
 def quarter_car_study(path: Path, name: str = "qc-faults", samples: int = 31, duration: str = "2 s") -> Path:
     """A quarter-car study of 2 x (samples + 1) runs on ISO 8608 class C and E roads."""
-    path.write_text(f"""\
-type = "study"
-name = "{name}"
-seed = 20091208
-[model]
-template = "quarter_car"
-preset = "truck_front_corner"
-[scenario]
-duration = "{duration}"
-speed = "40 km/h"
-output_rate = "100 Hz"
-[terrain]
-kind = "iso8608"
-class = "D"
-[design]
-method = "lhs"
-samples = {samples}
-include_nominal = true
-[[factors]]
-path = "spring.rate"
-dist = "normal"
-std = 0.05
-[[factors]]
-path = "damper.scale"
-dist = "uniform"
-rel = 0.10
-[[factors]]
-path = "tire.rate"
-dist = "normal"
-std = 0.08
-[grid]
-"terrain.class" = ["C", "E"]
-""")
+    # imported here, not at the top: runs (CLI processes, workers) load this file by its path as the
+    # ``python`` template's module, where tests/ is not on sys.path
+    from quarter_car_studies import road_classes_study_text
+
+    path.write_text(road_classes_study_text(name, duration, samples))
     return path
 
 

@@ -6,34 +6,10 @@ from __future__ import annotations
 
 import re
 
-SMALL_QC = """\
-type = "study"
-name = "{name}"
-seed = {seed}
-[model]
-template = "quarter_car"
-preset = "truck_front_corner"
-[scenario]
-duration = "{duration}"
-speed = "40 km/h"
-output_rate = "100 Hz"
-[terrain]
-kind = "iso8608"
-class = "D"
-[design]
-method = "lhs"
-samples = {samples}
-include_nominal = true
-[[factors]]
-path = "spring.rate"
-dist = "normal"
-std = 0.05
-tags = ["stiffness"]
-[[factors]]
-path = "damper.scale"
-dist = "uniform"
-rel = 0.10
-tags = ["damping"]
+from quarter_car_studies import quarter_car_study_text
+
+#: what the report tests add to the small quarter-car study (``{grid}``: the optional speed grid)
+SMALL_QC_TAIL = """\
 {grid}[degrade]
 nominal = {{ damping = 0.70 }}
 [outputs]
@@ -54,10 +30,11 @@ n_boot = {n_boot_rel}
 
 def small_qc(name: str, seed: int, duration: str, samples: int, grid: bool, jobs: int, damper_transfer: str,
              n_boot: int, n_boot_rel: int) -> str:
-    """The study file of :data:`SMALL_QC` (``grid``: two speeds, 17 and 30 mph)."""
-    return SMALL_QC.format(name=name, seed=seed, duration=duration, samples=samples, jobs=jobs, n_boot=n_boot,
-                           n_boot_rel=n_boot_rel, damper_transfer=damper_transfer,
-                           grid='[grid]\n"scenario.speed" = ["17 mph", "30 mph"]\n' if grid else "")
+    """The small quarter-car study (LHS, tagged factors) with :data:`SMALL_QC_TAIL` (``grid``: two
+    speeds, 17 and 30 mph)."""
+    tail = SMALL_QC_TAIL.format(jobs=jobs, n_boot=n_boot, n_boot_rel=n_boot_rel, damper_transfer=damper_transfer,
+                                grid='[grid]\n"scenario.speed" = ["17 mph", "30 mph"]\n' if grid else "")
+    return quarter_car_study_text(name, seed, duration, samples, tags=True, tail=tail)
 
 
 def run_small(tmp_path_factory, prefix: str, text: str, n_done: int):
