@@ -34,49 +34,17 @@ import threading
 import time
 from pathlib import Path
 
-STUDY = """\
-type = "study"
-name = "scale"
-seed = 20091208
-[model]
-template = "quarter_car"
-preset = "truck_front_corner"
-[scenario]
-duration = "{duration}"
-speed = "40 km/h"
-output_rate = "100 Hz"
-[terrain]
-kind = "iso8608"
-class = "D"
-[design]
-method = "{method}"
-samples = {samples}
-include_nominal = true
-[[factors]]
-path = "spring.rate"
-dist = "normal"
-std = 0.05
-[[factors]]
-path = "damper.scale"
-dist = "uniform"
-rel = 0.10
-[[factors]]
-path = "tire.rate"
-dist = "normal"
-std = 0.08
-[grid]
-"terrain.class" = ["C", "E"]
-[outputs]
-report = false
-"""
-
-
 def write_study(path: Path, runs: int, duration: str) -> Path:
     """A study of exactly ``runs`` runs (2 road classes x (samples + nominal))."""
     if runs % 2 or runs < 4:
         raise SystemExit("--runs must be an even number >= 4")
+    # the study text of the tests (tests/quarter_car_studies.py), as for slurm_testcluster below
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from quarter_car_studies import road_classes_study_text
+
     # Monte Carlo design: the LHS space-filling optimisation is quadratic in the samples
-    path.write_text(STUDY.format(duration=duration, method="mc", samples=runs // 2 - 1))
+    path.write_text(road_classes_study_text("scale", duration, runs // 2 - 1, method="mc",
+                                            tail="[outputs]\nreport = false\n"))
     return path
 
 
