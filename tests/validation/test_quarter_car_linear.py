@@ -19,7 +19,8 @@ import pytest
 
 from stochveh.params import ParameterTree
 from stochveh.terrain.base import FlatTerrain
-from stochveh.vehicles import get_template
+
+from quarter_car_roads import BumpRoad
 
 G = 9.80665
 
@@ -40,32 +41,6 @@ class SineRoad:
     soil = None
 
 
-class BumpRoad:
-    """A single cosine bump of height h over [x0, x0 + length]."""
-
-    def __init__(self, x0: float, length: float, h: float):
-        self.x0, self.length, self.h = x0, length, h
-
-    def height(self, x, y):
-        u = (np.asarray(x, dtype=float) - self.x0) / self.length
-        return np.where((u > 0) & (u < 1), 0.5 * self.h * (1 - np.cos(2 * np.pi * u)), 0.0) + 0.0 * np.asarray(y)
-
-    def friction(self, x, y):
-        return np.full(np.shape(x), 0.8)
-
-    soil = None
-
-
-@pytest.fixture(scope="module")
-def template():
-    return get_template("quarter_car")
-
-
-@pytest.fixture(scope="module")
-def nominal(template):
-    return template.nominal("truck_front_corner")
-
-
 def scenario(template, **kw):
     return ParameterTree.from_nested({**template.scenario_defaults, **kw})
 
@@ -80,14 +55,14 @@ def linear_params(nominal, damping=True):
     return nominal.with_values(upd)
 
 
-def test_flat_road_stays_at_design_height_with_closed_form_static_loads(template, nominal):
-    res = template.simulate(nominal, scenario(template), FlatTerrain(z0=0.37), np.random.SeedSequence(0))
+def test_flat_road_stays_at_design_height_with_closed_form_static_loads(qc_template, qc_nominal):
+    res = qc_template.simulate(qc_nominal, scenario(qc_template), FlatTerrain(z0=0.37), np.random.SeedSequence(0))
     ch = res.channels
     for name in ("sprung_accel", "suspension_travel", "damper_force", "bumpstop_force", "sprung_displacement",
                  "unsprung_displacement", "road_height"):
         assert np.all(ch[name] == 0.0), name  # exactly: static loads cancel, no drift
-    m_s, m_u = nominal["sprung_mass"], nominal["unsprung_mass"]
-    r, k_t = nominal["motion_ratio"], nominal["tire.rate"]
+    m_s, m_u = qc_nominal["sprung_mass"], qc_nominal["unsprung_mass"]
+    r, k_t = qc_nominal["motion_ratio"], qc_nominal["tire.rate"]
     np.testing.assert_allclose(ch["spring_force"], m_s * G / r, rtol=1e-12)
     np.testing.assert_allclose(ch["tire_force"], (m_s + m_u) * G, rtol=1e-12)
     np.testing.assert_allclose(ch["tire_deflection"], (m_s + m_u) * G / k_t, rtol=1e-12)
@@ -107,8 +82,8 @@ def _peak_frequency(signal, rate, band):
     return f[i] + 0.5 * (a - c) / (a - 2 * b + c) * (f[1] - f[0])
 
 
-def test_natural_frequencies_from_free_vibration(template, nominal):
-    params = linear_params(nominal, damping=False)
+def test_natural_frequencies_from_free_vibration(qc_template, qc_nominal):
+    params = linear_params(qc_nominal, damping=False)
     m_s, m_u = params["sprung_mass"], params["unsprung_mass"]
     k_w = params["spring.rate"] * params["motion_ratio"] ** 2
     k_t = params["tire.rate"]
@@ -117,8 +92,8 @@ def test_natural_frequencies_from_free_vibration(template, nominal):
     f_body = math.sqrt((bq - disc) / (2 * m_s * m_u)) / (2 * math.pi)
     f_hop = math.sqrt((bq + disc) / (2 * m_s * m_u)) / (2 * math.pi)
     # a 5 mm bump sets both modes ringing; undamped, they ring on for the whole record
-    res = template.simulate(params, scenario(template, duration="40 s", road_spacing="0.002 m"),
-                            BumpRoad(1.0, 0.5, 0.005), np.random.SeedSequence(0))
+    res = qc_template.simulate(params, scenario(qc_template, duration="40 s", road_spacing="0.002 m"),
+                               BumpRoad(1.0, 0.5, 0.005), np.random.SeedSequence(0))
     keep = res.time > 0.5
     zs, zu = res.channels["sprung_displacement"][keep], res.channels["unsprung_displacement"][keep]
     assert np.max(np.abs(res.channels["suspension_travel"])) < 0.03  # stayed linear: no bumpstop
@@ -132,8 +107,8 @@ def test_natural_frequencies_from_free_vibration(template, nominal):
 
 
 @pytest.mark.parametrize("freq", [0.7, 1.3, 3.0, 6.0, 9.5, 15.0])
-def test_frequency_response_of_sprung_acceleration(template, nominal, freq):
-    params = linear_params(nominal)
+def test_frequency_response_of_sprung_acceleration(qc_template, qc_nominal, freq):
+    params = linear_params(qc_nominal)
     m_s, m_u, r = params["sprung_mass"], params["unsprung_mass"], params["motion_ratio"]
     k_w, c_w = params["spring.rate"] * r * r, params["damper.compression.c1"] * r * r
     k_t, c_t = params["tire.rate"], params["tire.damping"]
@@ -144,8 +119,8 @@ def test_frequency_response_of_sprung_acceleration(template, nominal, freq):
 
     speed = 40 / 3.6
     amplitude = 0.002
-    res = template.simulate(params, scenario(template, duration="6 s", road_spacing="0.002 m"),
-                            SineRoad(amplitude, speed / freq), np.random.SeedSequence(0))
+    res = qc_template.simulate(params, scenario(qc_template, duration="6 s", road_spacing="0.002 m"),
+                               SineRoad(amplitude, speed / freq), np.random.SeedSequence(0))
     t = res.time
     steady = t >= 3.0  # body-mode transients decay as exp(-3.5 t)
     basis = np.column_stack([np.sin(w * t[steady]), np.cos(w * t[steady]), np.ones(steady.sum())])

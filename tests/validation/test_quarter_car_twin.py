@@ -12,43 +12,20 @@ import numpy as np
 import pytest
 
 from stochveh.params import ParameterTree
-from stochveh.vehicles import get_template
 from stochveh.vehicles.quarter_car.reference import D_FREE, R0, QuarterCarTwin, road_from_terrain
+
+from quarter_car_roads import BumpRoad
 
 G = 9.80665
 
 
-class BumpRoad:
-    def __init__(self, x0: float, length: float, h: float):
-        self.x0, self.length, self.h = x0, length, h
-
-    def height(self, x, y):
-        u = (np.asarray(x, dtype=float) - self.x0) / self.length
-        return np.where((u > 0) & (u < 1), 0.5 * self.h * (1 - np.cos(2 * np.pi * u)), 0.0) + 0.0 * np.asarray(y)
-
-    def friction(self, x, y):
-        return np.full(np.shape(x), 0.8)
-
-    soil = None
-
-
 @pytest.fixture(scope="module")
-def template():
-    return get_template("quarter_car")
-
-
-@pytest.fixture(scope="module")
-def nominal(template):
-    return template.nominal("truck_front_corner")
-
-
-@pytest.fixture(scope="module")
-def bump_case(template, nominal):
+def bump_case(qc_template, qc_nominal):
     """Kernel and twin over the bump; the preset's asymmetric damper, given a cubic term too."""
-    params = nominal.with_values({"damper.compression.c3": 5.0e3, "damper.rebound.c2": 5.0e3})
+    params = qc_nominal.with_values({"damper.compression.c3": 5.0e3, "damper.rebound.c2": 5.0e3})
     terrain = BumpRoad(2.0, 1.0, 0.12)
-    sc = ParameterTree.from_nested({**template.scenario_defaults, "duration": "1.5 s", "road_spacing": "0.002 m"})
-    res = template.simulate(params, sc, terrain, np.random.SeedSequence(0))
+    sc = ParameterTree.from_nested({**qc_template.scenario_defaults, "duration": "1.5 s", "road_spacing": "0.002 m"})
+    res = qc_template.simulate(params, sc, terrain, np.random.SeedSequence(0))
     twin = QuarterCarTwin(params, road_from_terrain(terrain, 0.0, 40 / 3.6))
     ref = twin.solve(res.time, rtol=1e-10, atol=1e-12, max_step=1e-3)
     return params, res, ref
@@ -84,16 +61,16 @@ def test_bumpstop_channel_follows_the_table(bump_case):
     np.testing.assert_allclose(res.channels["bumpstop_force"], want * params["bumpstop.scale"], rtol=1e-12, atol=1e-9)
 
 
-def test_twin_settles_from_free_lengths_to_the_closed_form_static_deflections(nominal):
+def test_twin_settles_from_free_lengths_to_the_closed_form_static_deflections(qc_nominal):
     """Released with the spring at free length and the tire just touching, the damped twin comes
     to rest with the spring compressed by m_s g / (r^2 k) at the wheel and the tire by
     (m_s + m_u) g / k_t -- the design height the kernel starts from."""
-    twin = QuarterCarTwin(nominal, lambda t: (0.0, 0.0))
+    twin = QuarterCarTwin(qc_nominal, lambda t: (0.0, 0.0))
     y0 = np.array([R0 + D_FREE, 0.0, R0, 0.0])
     t = np.linspace(0.0, 8.0, 801)
     sol_z = twin.solve(t, y0=y0, rtol=1e-10, atol=1e-12)
-    m_s, m_u = nominal["sprung_mass"], nominal["unsprung_mass"]
-    r, k, k_t = nominal["motion_ratio"], nominal["spring.rate"], nominal["tire.rate"]
+    m_s, m_u = qc_nominal["sprung_mass"], qc_nominal["unsprung_mass"]
+    r, k, k_t = qc_nominal["motion_ratio"], qc_nominal["spring.rate"], qc_nominal["tire.rate"]
     tire_sag = (m_s + m_u) * G / k_t
     spring_sag = m_s * G / (r * r * k)
     # displacements are reported from the numerically found rest state: the release point sits
