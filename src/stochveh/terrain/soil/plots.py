@@ -25,6 +25,25 @@ def _pyplot():
     return plt
 
 
+def _save(plt, fig, path) -> Path:
+    """Lay out ``fig``, write it to ``path`` (120 dpi, format from the suffix), close it."""
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def _finish_curves(plt, fig, ax, path, xlabel: str, ylabel: str, title: str) -> Path:
+    """Axis labels, title, a light grid and the legend of a curve plot; then :func:`_save`."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(plt, fig, path)
+
+
 def pressure_sinkage_curves(presets=("dry_sand", "heavy_clay", "snow"), width: float = 0.1,
                             z_max: float = 0.1, n: int = 201) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{preset: (z [m], p [Pa])} on the Bekker curve (Eq. 2.8) for a plate of width ``width``."""
@@ -44,16 +63,8 @@ def plot_pressure_sinkage(path: Path, presets=("dry_sand", "heavy_clay", "snow")
     fig, ax = plt.subplots(figsize=(6.0, 4.2))
     for name, (z, p) in pressure_sinkage_curves(presets, width, z_max).items():
         ax.plot(z * 100, p / 1e3, label=preset_info(name)["description"] or name)
-    ax.set_xlabel("sinkage z [cm]")
-    ax.set_ylabel("pressure p [kPa]")
-    ax.set_title(f"Bekker pressure-sinkage (Eq. 2.8), b = {width * 100:g} cm")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish_curves(plt, fig, ax, path, "sinkage z [cm]", "pressure p [kPa]",
+                          f"Bekker pressure-sinkage (Eq. 2.8), b = {width * 100:g} cm")
 
 
 def plot_shear_curves(path: Path, preset: str = "dry_sand", pressures=(10e3, 25e3, 50e3),
@@ -68,16 +79,8 @@ def plot_shear_curves(path: Path, preset: str = "dry_sand", pressures=(10e3, 25e
         ax.plot(j * 100, tau / 1e3, label=f"p = {p / 1e3:g} kPa")
         ax.axhline((s["c"] + p * np.tan(s["phi"])) / 1e3, color="0.6", lw=0.6, ls=":")
     ax.axvline(s["K"] * 100, color="0.4", lw=0.8, ls="--", label=f"K = {s['K'] * 1000:g} mm")
-    ax.set_xlabel("shear displacement j [cm]")
-    ax.set_ylabel("shear stress tau [kPa]")
-    ax.set_title(f"Janosi-Hanamoto shear (Eq. 2.10), {preset}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish_curves(plt, fig, ax, path, "shear displacement j [cm]", "shear stress tau [kPa]",
+                          f"Janosi-Hanamoto shear (Eq. 2.10), {preset}")
 
 
 def repetitive_loading_path(preset: str = "dry_sand", width: float = 0.1, z_a: float = 0.03, z_c: float = 0.05,
@@ -106,16 +109,8 @@ def plot_repetitive_loading(path: Path, preset: str = "dry_sand", width: float =
     n = len(z) // 4
     for label, k in (("A", n - 1), ("B", int(np.argmax(p[n:2 * n] <= 0)) + n), ("C", len(z) - 1)):
         ax.annotate(label, (z[k] * 100, p[k] / 1e3), textcoords="offset points", xytext=(4, 4))
-    ax.set_xlabel("sinkage z [cm]")
-    ax.set_ylabel("pressure p [kPa]")
-    ax.set_title(f"Repetitive loading (Eqs. 2.12, 2.13), {preset}, b = {width * 100:g} cm")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish_curves(plt, fig, ax, path, "sinkage z [cm]", "pressure p [kPa]",
+                          f"Repetitive loading (Eqs. 2.12, 2.13), {preset}, b = {width * 100:g} cm")
 
 
 def plot_stress_field(path: Path, loads, nu: float = 3.0, half_width: float = 1.0, depth_max: float = 1.5,
@@ -140,8 +135,4 @@ def plot_stress_field(path: Path, loads, nu: float = 3.0, half_width: float = 1.
     ax.set_xlabel("x [m]")
     ax.set_ylabel("depth [m]")
     ax.set_title(title or f"vertical stress under the footprint, nu = {nu:g}")
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
