@@ -122,14 +122,11 @@ def _code_end(line: str) -> int:
     return len(line)
 
 
-def _split_items(line: str, start: int, stop: int, depth: int) -> tuple[list[tuple[int, int]], int, bool]:
-    """Top-level comma-separated spans of ``line[start:stop]`` (stripped, non-empty).
-
-    Returns (spans, depth at the end, whether the first span continues an open item).
-    """
-    spans: list[tuple[int, int]] = []
-    cont = depth > 0
-    item_start = start
+def _top_level_commas(line: str, start: int, stop: int, depth: int, clamp: bool) -> tuple[list[int], int]:
+    """Positions of the commas of ``line[start:stop]`` outside quotes and parentheses, starting at
+    parenthesis ``depth``; and the depth at ``stop``. ``clamp``: a ``)`` with none open leaves the
+    depth at 0 (else it goes below 0, and the commas after it are not at the top level)."""
+    commas: list[int] = []
     quote = ""
     for i in range(start, stop):
         ch = line[i]
@@ -142,10 +139,24 @@ def _split_items(line: str, start: int, stop: int, depth: int) -> tuple[list[tup
         elif ch == "(":
             depth += 1
         elif ch == ")":
-            depth = max(0, depth - 1)
+            depth = max(0, depth - 1) if clamp else depth - 1
         elif ch == "," and depth == 0:
-            spans.append((item_start, i))
-            item_start = i + 1
+            commas.append(i)
+    return commas, depth
+
+
+def _split_items(line: str, start: int, stop: int, depth: int) -> tuple[list[tuple[int, int]], int, bool]:
+    """Top-level comma-separated spans of ``line[start:stop]`` (stripped, non-empty).
+
+    Returns (spans, depth at the end, whether the first span continues an open item).
+    """
+    spans: list[tuple[int, int]] = []
+    cont = depth > 0
+    item_start = start
+    commas, depth = _top_level_commas(line, start, stop, depth, clamp=True)
+    for i in commas:
+        spans.append((item_start, i))
+        item_start = i + 1
     spans.append((item_start, stop))
     out = []
     for k, (a, b) in enumerate(spans):
@@ -543,21 +554,9 @@ class AdmDeck(LineFile):
         ce = _code_end(line)
         code, comment = line[:ce].rstrip(), line[ce:]
         pieces: list[str] = []
-        depth = 0
-        quote = ""
         start = 0
-        for i, ch in enumerate(code):
-            if quote:
-                if ch == quote:
-                    quote = ""
-                continue
-            if ch in "'\"":
-                quote = ch
-            elif ch == "(":
-                depth += 1
-            elif ch == ")":
-                depth -= 1
-            elif ch == "," and depth == 0 and i > start:
+        for i in _top_level_commas(code, 0, len(code), 0, clamp=False)[0]:
+            if i > start:
                 pieces.append(code[start:i])
                 start = i
         pieces.append(code[start:])
