@@ -574,48 +574,40 @@ def plot_statistics(stats: RoadStatistics, out_dir: str | Path, stem: str | None
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = stem or stats.name
     paths = []
+
+    def finish(fig, ax, name: str, xlabel: str, ylabel: str, title: str) -> None:
+        """Labels, title and legend; the figure written to ``<stem>_<name>.png`` and closed."""
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.set_title(title)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        p = out_dir / f"{stem}_{name}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        paths.append(p)
+
     if stats.spacings.size:
         fig, ax = plt.subplots(figsize=(7, 4.5))
         pick = np.unique(np.linspace(0, stats.spacings.size - 1, min(6, stats.spacings.size)).round().astype(int))
         for i in pick:
             ax.semilogx(stats.band_centres, stats.coherence_bands[i], marker="o", ms=3, label=f"b = {stats.spacings[i]:.3g} m")
         ax.axhline(0.0, color="0.6", lw=0.6)
-        ax.set_xlabel("spatial frequency n [cycles/m]")
-        ax.set_ylabel("real coherence rho(n, b) [-]")
-        ax.set_title(f"{stem}: coherence between tracks b apart (1/3-octave bands)")
-        ax.legend(fontsize=8)
-        fig.tight_layout()
-        p = out_dir / f"{stem}_coherence.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        paths.append(p)
+        finish(fig, ax, "coherence", "spatial frequency n [cycles/m]", "real coherence rho(n, b) [-]",
+               f"{stem}: coherence between tracks b apart (1/3-octave bands)")
     fig, ax = plt.subplots(figsize=(6, 4.5))
     zp = norm.ppf(stats.p)
     ax.plot(zp, stats.quantile, "k", lw=1.2, label=f"measured (skew {stats.skewness:.2f}, kurt {stats.kurtosis:.2f})")
     ax.plot(zp, stats.quantile_stationary, "b--", lw=1.0, label="stationarised (heights / envelope)")
     ax.plot(zp, zp, color="0.6", lw=0.8, label="Gaussian")
-    ax.set_xlabel("standard normal quantile [-]")
-    ax.set_ylabel("standardised height quantile [-]")
-    ax.set_title(f"{stem}: marginal distribution")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = out_dir / f"{stem}_marginal.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    finish(fig, ax, "marginal", "standard normal quantile [-]", "standardised height quantile [-]",
+           f"{stem}: marginal distribution")
     fig, ax = plt.subplots(figsize=(7, 3.5))
     b = stats.section_bounds
     ax.stairs(stats.section_rms * 1000.0, b, color="k", label="section rms")
     ax.axhline(stats.rms * 1000.0, color="r", ls="--", lw=0.8, label=f"whole road {stats.rms * 1000:.3g} mm")
-    ax.set_xlabel("station s [m]")
-    ax.set_ylabel("rms height [mm]")
-    ax.set_title(f"{stem}: stationarity (cov of section rms {stats.stationarity_cov:.2f})")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = out_dir / f"{stem}_sections.png"
-    fig.savefig(p, dpi=120)
-    plt.close(fig)
-    paths.append(p)
+    finish(fig, ax, "sections", "station s [m]", "rms height [mm]",
+           f"{stem}: stationarity (cov of section rms {stats.stationarity_cov:.2f})")
     return paths
 
 
