@@ -9,7 +9,9 @@ would, ``--repeat`` times (default 3; medians and every pair printed)::
     stochveh run STUDY --out DIR2                 # simulation + report in one process (make run): the
                                                   # command prints how long its report took
 
-and once ``stochveh run STUDY --out DIR`` again (the no-op resume) and ``stochveh report DIR
+and once ``stochveh run STUDY --out DIR`` again (the no-op resume), ``--repeat`` times a fresh
+process that only starts: Python, the command line and the libraries the report imports (the
+fixed start-up of a separate ``stochveh report`` before its work, printed as its share) and ``stochveh report DIR
 --force`` after deleting the runs' digests (the baseline in the same run: the report of an older
 study, whose digests are computed from the chunks). It prints the report / simulation wall-time
 ratio of each pair (the target is <= 0.20), the report's share inside ``stochveh run``, the
@@ -79,6 +81,13 @@ def _median(v: list[float]) -> float:
     return float(statistics.median(v)) if v else float("nan")
 
 
+# what a separate `stochveh report` imports before its work: the command line (typer builds its
+# parameters with pydantic) and the analysis stack (xarray, pandas, numcodecs); scipy.special is
+# imported by the forked analysis process, alongside the parent's work, so it is not counted
+_STARTUP = ("import stochveh.cli, typer._adapters, stochveh.results.store, stochveh.results.chunkio, numcodecs.blosc, "
+            "stochveh.analysis.sections, stochveh.analysis.digest, stochveh.report.plots, stochveh.figspec")
+
+
 def measure(label: str, study: Path, out: Path, repeat: int) -> dict:
     """``repeat`` times: the simulation into a fresh folder, then its first report (the ratio of
     each pair, in the same conditions); then the report inside `stochveh run` (its own timing
@@ -97,6 +106,13 @@ def measure(label: str, study: Path, out: Path, repeat: int) -> dict:
         ratios.append(rep / sim)
         cpu_rep.append(_CPU["report"])
     noop, _ = _run(["run", str(study), "--out", str(out), "-q"], "noop")
+    # the fixed start-up of a separate `stochveh report`: Python, the command line and the
+    # libraries the report imports (report.html.preload), before any of its work
+    startup = []
+    for k in range(repeat):
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", _STARTUP], check=True, cwd=ROOT)
+        startup.append(time.perf_counter() - t0)
     # the report inside `stochveh run` (what `make run` does): the command says how long its report took
     with_out = Path(str(out) + "-with-report")
     in_run, with_sim = [], []
@@ -138,7 +154,8 @@ def measure(label: str, study: Path, out: Path, repeat: int) -> dict:
             "cpu_rep": cpu_rep, "in_run": in_run, "with_sim": with_sim, "no_digest": no_digest, "digest_ms": digest_ms,
             "load": (load0, os.getloadavg()[0]), "noop": noop, "store_mb": _size(out / "results.zarr"),
             "digest_mb": _size(out / "runs") if (out / "runs").exists() else 0.0,
-            "runs": int(m.group(1)) if m else -1, "codec": chunk_codec_of(out), "read": read}
+            "runs": int(m.group(1)) if m else -1, "codec": chunk_codec_of(out), "read": read,
+            "startup": startup}
 
 
 def chunk_codec_of(out: Path) -> str:
@@ -178,6 +195,11 @@ def main() -> None:
         print(f"  report       `stochveh report`          {_median(r['reps']):7.2f} s wall {_median(r['cpu_rep']):7.2f} s CPU")
         print(f"  ratio        report / simulation        {_median(r['ratios']):7.3f}  (target <= 0.20; each pair: "
               + ", ".join(f"{x:.3f}" for x in r["ratios"]) + ")")
+        st = _median(r["startup"])
+        work = [a - st for a in r["reps"]]
+        print(f"  of which     start-up (Python, CLI, the report's libraries, no work) {st:.2f} s = "
+              f"{st / _median(r['sims']):.3f} of the simulation; the rest, the report's work, "
+              f"{_median(work):.2f} s = {_median([w / b for w, b in zip(work, r['sims'])]):.3f}")
         if r["in_run"]:
             shares = [a / b for a, b in zip(r["in_run"], r["with_sim"])]
             print(f"  in `stochveh run` with the report        {_median(r['in_run']):7.2f} s (its own timing line) = "

@@ -145,7 +145,7 @@ def _finish(summary) -> None:
         raise typer.Exit(130)
     if summary.report:
         took = summary.extra.get("report_seconds")
-        typer.echo(f"report: {summary.report}" + (f" (written in {took:.1f} s)" if took is not None else ""))
+        typer.echo(f"report: {summary.report}" + (f" (written in {took:.2f} s)" if took is not None else ""))
     raise typer.Exit(1 if c["failed"] else 0)
 
 

@@ -857,7 +857,9 @@ def run_study(study: Path | str, out: Path | str | None = None, overrides=None, 
         with noop.capture_inputs() as prepared:
             sr = prepare_study(spec, out_dir, force=force, _locked=True)
         inputs = noop.input_stats(opened + prepared, out_dir)
-        if report and spec.raw.outputs.report:  # the report's imports, while the workers run
+        in_process = executor == "serial" or (executor == "auto" and (jobs or 1) <= 1)
+        if report and spec.raw.outputs.report and not in_process:  # the report's imports, while the workers run
+            # (not with runs in this process: their own imports would share the import locks)
             from ..report.html import preload
 
             preload(spec.raw.outputs.figures or "interactive")
